@@ -11,6 +11,7 @@ from sadrl.envs.builders import random_traffic_bank
 from sadrl.envs.config import HighwayConfig, RewardConfig
 from sadrl.envs.highway import HighwayEnv
 from sadrl.envs.metrics import Termination
+from sadrl.envs import observation as ob
 from sadrl.envs.observation import EGO_FEATURES, GOAL_FEATURES, NEIGHBOR_FEATURES, NEIGHBOR_SLOTS
 
 from .conftest import devices
@@ -197,6 +198,7 @@ def test_observation_on_a_hand_built_scene():
     obs = env.reset()["observation"]
     ego, nb, goal = obs["ego"][0], obs["neighbors"][0], obs["goal"][0]
     assert ego[EGO["speed"]] == pytest.approx(20.0 / 40.0)
+    assert ego[EGO["lane_curvature"]] == 0.0 and ego[EGO["lane_width"]] == pytest.approx(1.0)
     assert ego[EGO["lane_index"]] == pytest.approx(0.5)  # middle of three lanes
     assert ego[EGO["lane_left_exists"]] == 1 and ego[EGO["lane_right_exists"]] == 1
     assert ego[EGO["lateral_offset"]] == pytest.approx(0.0, abs=1e-5)
@@ -223,6 +225,9 @@ def test_curved_road_lane_frame():
     ego = td["observation", "ego"][0]
     assert ego[EGO["lateral_offset"]] == pytest.approx(0.0, abs=2e-3)
     assert ego[EGO["heading_error"]] == pytest.approx(0.0, abs=0.01)
+    assert ego[EGO["lane_width"]] * ob.LATERAL_SCALE == pytest.approx(LANE)
+    # A left-hand curve: the middle lane's radius is 300 - 3.5 m.
+    assert ego[EGO["lane_curvature"]] * ob.CURVATURE_SCALE == pytest.approx(1.0 / (300.0 - LANE), rel=1e-3)
     # Driving straight from the tangent point, the centre leaves the curve outwards (to the
     # right): after x metres the offset is sqrt(r^2 + x^2) - r (chords add at most 1 cm).
     out = run_constant(env, [0.0, 0.0], 10)

@@ -52,7 +52,7 @@ class HighwayEnv(EnvBase):
         seed: seed of the sub-environments' scenario draws (sub-env ``i`` uses ``seed + i``).
 
     Keys of a step's output (all with leading batch dim ``B``):
-        ``("observation", "ego")`` ``(10,)``, ``("observation", "neighbors")`` ``(6, 4)``,
+        ``("observation", "ego")`` ``(12,)``, ``("observation", "neighbors")`` ``(6, 4)``,
         ``("observation", "goal")`` ``(2,)``: see :mod:`sadrl.envs.observation`.
         ``"termination"``: long :class:`~sadrl.envs.metrics.Termination` code (0 while running).
         ``("state", ...)``: the simulator state (KS state, time step, scenario, ...).
@@ -226,6 +226,7 @@ class HighwayEnv(EnvBase):
         d_lane = c_d.gather(1, lane[:, None])[:, 0]
         hw_lane = c_hw.gather(1, lane[:, None])[:, 0]
         head_err = wrap_angle(psi - centre.heading[:, 0].gather(1, lane[:, None])[:, 0])
+        curv_lane = centre.curvature[:, 0].gather(1, lane[:, None])[:, 0]
         big = torch.full_like(c_d, L + 1.0)
         lm = torch.where(c_ext, lanes.float(), big).argmin(-1, keepdim=True)  # leftmost lane here
         rm = torch.where(c_ext, lanes.float(), -big).argmax(-1, keepdim=True)  # rightmost lane here
@@ -251,7 +252,8 @@ class HighwayEnv(EnvBase):
         end = torch.minimum(g_t[:, 1], bank.horizon[scen].to(ego.dtype) * bank.dt[scen])
         ego_obs = torch.stack((
             v / ob.SPEED_SCALE, torch.zeros_like(v), ego[:, 2], lane.float() / max(L - 1, 1), left, right,
-            d_lane / ob.LATERAL_SCALE, head_err, left_edge / ob.EDGE_SCALE, right_edge / ob.EDGE_SCALE), dim=-1)
+            d_lane / ob.LATERAL_SCALE, head_err, left_edge / ob.EDGE_SCALE, right_edge / ob.EDGE_SCALE,
+            2.0 * hw_lane / ob.LATERAL_SCALE, curv_lane / ob.CURVATURE_SCALE), dim=-1)
         goal_obs = torch.stack((to_goal / ob.GOAL_DISTANCE_SCALE, (end - time) / ob.TIME_SCALE), dim=-1)
         return dict(
             ego=ego_obs, neighbors=nb, goal=goal_obs, hint=centre.segment[:, 0], s=ego_s,

@@ -13,6 +13,7 @@ from sadrl.envs.traffic import COL
 __all__ = [
     "EGO_FEATURES", "NEIGHBOR_SLOTS", "NEIGHBOR_FEATURES", "GOAL_FEATURES",
     "SPEED_SCALE", "ACCEL_SCALE", "LATERAL_SCALE", "EDGE_SCALE", "GOAL_DISTANCE_SCALE", "TIME_SCALE",
+    "CURVATURE_SCALE",
     "neighbor_features",
 ]
 
@@ -22,6 +23,7 @@ LATERAL_SCALE = 3.5  # [m], about one lane width
 EDGE_SCALE = 10.0  # [m]
 GOAL_DISTANCE_SCALE = 500.0  # [m]
 TIME_SCALE = 10.0  # [s]
+CURVATURE_SCALE = 0.01  # [1/m], a curve of radius 100 m
 
 #: ``observation/ego`` columns.
 EGO_FEATURES = (
@@ -35,6 +37,8 @@ EGO_FEATURES = (
     "heading_error",  # heading minus lane heading [rad]
     "left_edge_distance",  # lateral distance to the road's left edge / EDGE_SCALE
     "right_edge_distance",  # lateral distance to the road's right edge / EDGE_SCALE
+    "lane_width",  # width of the ego's lane at its position / LATERAL_SCALE
+    "lane_curvature",  # curvature of the ego's lane, positive to the left / CURVATURE_SCALE
 )
 
 #: ``observation/neighbors`` rows: lead and follower in the left, own and right lane.

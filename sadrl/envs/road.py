@@ -14,13 +14,14 @@ from typing import NamedTuple
 import torch
 from torch import Tensor
 
-from sadrl.envs.geometry import project_to_segments
+from sadrl.envs.geometry import project_to_segments, wrap_angle
 
 __all__ = ["Road", "LaneProjection", "project_onto_lanes", "offsets_on_lanes", "nearest_segments", "project_points",
            "track_lane_coordinates"]
 
 # Columns of Road.segments.
-_AX, _AY, _UX, _UY, _LEN, _S0, _W0, _W1, _HEAD = range(9)
+_AX, _AY, _UX, _UY, _LEN, _S0, _W0, _W1, _HEAD, _CURV = range(10)
+_NCOL = 10
 
 
 @dataclass(frozen=True)
@@ -28,9 +29,10 @@ class Road:
     """The lanes of a bank as a flat table of segments, for gathers.
 
     Attributes:
-        segments: ``(S * L * P, 9)`` one row per point ``p``, describing the segment from
+        segments: ``(S * L * P, 10)`` one row per point ``p``, describing the segment from
             point ``p`` to ``p + 1``: start x, y [m], unit direction x, y, length [m], arc
-            length of the start [m], widths at both ends [m], heading [rad]. Rows past a
+            length of the start [m], widths at both ends [m], heading [rad], curvature
+            [1/m] (positive to the left; the mean of the turning rates at its two ends). Rows past a
             lane's last segment are padding and never selected.
         num_points: ``(S, L)`` long, valid points per lane (0 for a missing lane).
         L: lanes per scenario (padded).
@@ -52,10 +54,11 @@ class Road:
         unit = vec / length.clamp_min(1e-9)[..., None]
         s0 = torch.cat((torch.zeros_like(length[..., :1]), length.cumsum(-1)[..., :-1]), dim=-1)
         w1 = torch.cat((lane_width[..., 1:], lane_width[..., -1:]), dim=-1)
+        heading = torch.atan2(unit[..., 1], unit[..., 0])
         rows = torch.stack(
-            (lane_xy[..., 0], lane_xy[..., 1], unit[..., 0], unit[..., 1], length, s0, lane_width, w1,
-             torch.atan2(unit[..., 1], unit[..., 0])), dim=-1)
-        return cls(segments=rows.reshape(S * L * P, 9).contiguous(), num_points=lane_valid.sum(-1), L=L, P=P)
+            (lane_xy[..., 0], lane_xy[..., 1], unit[..., 0], unit[..., 1], length, s0, lane_width, w1, heading,
+             _segment_curvature(heading, length)), dim=-1)
+        return cls(segments=rows.reshape(S * L * P, _NCOL).contiguous(), num_points=lane_valid.sum(-1), L=L, P=P)
 
     def lane_length(self) -> Tensor:
         """``(S, L)`` total length of each lane [m] (0 for a missing lane)."""
@@ -65,6 +68,22 @@ class Road:
         """Shortest valid segment of any lane [m]."""
         length = self.segments[:, _LEN]
         return float(length[length > 0].min()) if (length > 0).any() else float("inf")
+
+
+def _segment_curvature(heading: Tensor, length: Tensor) -> Tensor:
+    """``(..., P)`` curvature of each segment from the headings and lengths of the segments.
+
+    At each inner vertex the turning rate is the heading change over half the two segments'
+    lengths; a segment takes the mean of the rates at its ends (the one rate at a lane's end).
+    """
+    valid = length > 0
+    pair = valid[..., 1:] & valid[..., :-1]  # vertex p + 1 joins segments p and p + 1
+    rate = wrap_angle(heading[..., 1:] - heading[..., :-1]) / (0.5 * (length[..., 1:] + length[..., :-1])).clamp_min(1e-9)
+    rate = torch.where(pair, rate, 0.0)
+    pad = torch.zeros_like(rate[..., :1])
+    start, end = torch.cat((pad, rate), -1), torch.cat((rate, pad), -1)  # rates at each segment's ends
+    n_start, n_end = torch.cat((pad, pair.to(rate.dtype)), -1), torch.cat((pair.to(rate.dtype), pad), -1)
+    return torch.where(valid, (start + end) / (n_start + n_end).clamp_min(1.0), 0.0)
 
 
 class LaneProjection(NamedTuple):
@@ -78,6 +97,7 @@ class LaneProjection(NamedTuple):
         s_line: arc length of the foot of the perpendicular on the closest segment's line,
             unclamped (below 0 before the lane's start, beyond its length after its end) [m].
         lateral: signed offset from the closest segment's line, positive to the left [m].
+        curvature: curvature of the lane at the closest segment, positive to the left [1/m].
         segment: index of the closest segment.
         in_extent: the foot point lies between the lane's ends (and the lane exists).
     """
@@ -88,6 +108,7 @@ class LaneProjection(NamedTuple):
     heading: Tensor
     s_line: Tensor
     lateral: Tensor
+    curvature: Tensor
     segment: Tensor
     in_extent: Tensor
 
@@ -114,7 +135,7 @@ def project_onto_lanes(road: Road, scenario: Tensor, px: Tensor, py: Tensor, can
     nseg = (road.num_points[scenario] - 1)[:, None, :, None]  # (B, 1, L, 1)
     seg = torch.minimum(candidates.clamp_min(0), (nseg - 1).clamp_min(0))  # (B, Qc, L, C)
     lane = torch.arange(L, device=px.device)[None, None, :, None]
-    rows = road.segments[(scenario[:, None, None, None] * L + lane) * P + seg]  # (B, Qc, L, C, 9)
+    rows = road.segments[(scenario[:, None, None, None] * L + lane) * P + seg]  # (B, Qc, L, C, _NCOL)
     along, lat, d2 = project_to_segments(
         px[:, :, None, None], py[:, :, None, None],
         rows[..., _AX], rows[..., _AY], rows[..., _UX], rows[..., _UY], rows[..., _LEN],
@@ -122,7 +143,7 @@ def project_onto_lanes(road: Road, scenario: Tensor, px: Tensor, py: Tensor, can
     best = d2.argmin(dim=-1, keepdim=True)  # (B, Q, L, 1)
     along, lat, d2 = along.gather(-1, best)[..., 0], lat.gather(-1, best)[..., 0], d2.gather(-1, best)[..., 0]
     seg = seg.expand(d2.shape + (seg.shape[-1],)).gather(-1, best)[..., 0]
-    row = rows.expand(d2.shape + rows.shape[-2:]).gather(-2, best[..., None].expand(*best.shape, 9))[..., 0, :]
+    row = rows.expand(d2.shape + rows.shape[-2:]).gather(-2, best[..., None].expand(*best.shape, _NCOL))[..., 0, :]
     length = row[..., _LEN]
     frac = (along / length.clamp_min(1e-9)).clamp(0.0, 1.0)
     nseg = nseg[..., 0]
@@ -134,6 +155,7 @@ def project_onto_lanes(road: Road, scenario: Tensor, px: Tensor, py: Tensor, can
         heading=row[..., _HEAD],
         s_line=row[..., _S0] + along,
         lateral=lat,
+        curvature=row[..., _CURV],
         segment=seg,
         in_extent=in_extent,
     )
@@ -180,7 +202,7 @@ def nearest_segments(road: Road, scenario: Tensor, px: Tensor, py: Tensor, windo
         ``(B, Q, L, 2 * window)`` long candidate segment indices.
     """
     L, P = road.L, road.P
-    pts = road.segments.view(-1, L, P, 9)[scenario][..., :2].double()  # (B, L, P, 2)
+    pts = road.segments.view(-1, L, P, _NCOL)[scenario][..., :2].double()  # (B, L, P, 2)
     valid = torch.arange(P, device=px.device) < road.num_points[scenario][..., None]  # (B, L, P)
     query = torch.stack((px, py), dim=-1).double()  # (B, Q, 2)
     # Squared distances to every vertex through a matrix product (float64 against cancellation).
