@@ -1,0 +1,132 @@
+"""Evaluate a policy on a scenario set: every scenario once, the share of each termination reason.
+
+``G(policy, set)``, the goal-reaching rate, is ``result.shares["goal_reached"]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import torch
+from tensordict.nn import TensorDictModuleBase
+from torch import Tensor
+from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
+
+from sadrl.envs.bank import ScenarioBank
+from sadrl.envs.config import HighwayConfig
+from sadrl.envs.highway import HighwayEnv
+from sadrl.envs.metrics import REASONS, Termination
+from sadrl.modules.hierarchy import hierarchical_policy, make_env
+from sadrl.modules.options import OptionConfig
+from sadrl.modules.shield import ShieldConfig
+
+__all__ = ["EvalResult", "evaluate"]
+
+
+@dataclass
+class EvalResult:
+    """Outcome of :func:`evaluate`.
+
+    Attributes:
+        codes: ``(S,)`` long :class:`~sadrl.envs.metrics.Termination` of each scenario's episode.
+        steps: ``(S,)`` long length of each episode [steps].
+        interventions: ``(S,)`` long options the shield replaced in each episode.
+    """
+
+    codes: Tensor
+    steps: Tensor
+    interventions: Tensor
+    counts: dict[str, int] = field(init=False)
+
+    def __post_init__(self):
+        self.counts = {r: int((self.codes == int(Termination[r.upper()])).sum()) for r in REASONS}
+
+    @property
+    def episodes(self) -> int:
+        return int(self.codes.numel())
+
+    @property
+    def shares(self) -> dict[str, float]:
+        """Share of episodes ending in each way (the five reasons sum to 1)."""
+        n = max(self.episodes, 1)
+        return {r: c / n for r, c in self.counts.items()}
+
+    @property
+    def goal_rate(self) -> float:
+        """``G``: the share of episodes that reached the goal."""
+        return self.shares["goal_reached"]
+
+    def summary(self) -> dict[str, float]:
+        """Shares, episode count and mean interventions per episode, for logs and tables."""
+        out = {f"share/{r}": s for r, s in self.shares.items()}
+        out["episodes"] = self.episodes
+        out["shield_interventions_per_episode"] = float(self.interventions.float().mean()) if self.episodes else 0.0
+        return out
+
+
+@torch.no_grad()
+def evaluate(
+    policy: TensorDictModuleBase,
+    bank: ScenarioBank,
+    *,
+    hierarchical: bool = True,
+    batch_size: int = 1024,
+    config: HighwayConfig | None = None,
+    options: OptionConfig | None = None,
+    shield: ShieldConfig | None = None,
+    device: torch.device | str | None = None,
+    deterministic: bool = True,
+) -> EvalResult:
+    """Run ``policy`` once on every scenario of ``bank``.
+
+    Args:
+        policy: with ``hierarchical=True``, a high-level policy that writes ``"option"``
+            (learned or a baseline); it runs in front of a pilot built for this bank, with the
+            shield on the env. With ``hierarchical=False``, a policy that writes the control
+            ``"action"`` on a plain :class:`~sadrl.envs.HighwayEnv`.
+        bank: the scenarios.
+        batch_size: scenarios run at once.
+        config, options, shield: environment, option and shield settings.
+        device: where to run (default: CPU).
+        deterministic: run stochastic policies in their deterministic mode.
+
+    Returns:
+        The termination reason, length and shield interventions of every episode.
+    """
+    S = bank.batch_size[0]
+    B = max(1, min(S, batch_size))
+    if hierarchical:
+        env, pilot = make_env(bank, batch_size=B, config=config, device=device, options=options, shield=shield)
+        run = hierarchical_policy(policy, pilot)
+    else:
+        env, run = HighwayEnv(bank, batch_size=B, config=config, device=device), policy
+    dev = env.device
+    codes = torch.zeros(S, dtype=torch.long, device=dev)
+    steps = torch.zeros(S, dtype=torch.long, device=dev)
+    interventions = torch.zeros(S, dtype=torch.long, device=dev)
+    limit = int(bank.horizon.max()) + 1
+    mode = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
+    base = getattr(env, "base_env", env)
+    with set_exploration_type(mode):
+        for start in range(0, S, B):
+            idx = torch.arange(start, min(start + B, S), device=dev)
+            n = len(idx)
+            base.fix_scenarios(torch.cat((idx, idx[-1].expand(B - n))))
+            td = env.reset()
+            code = torch.zeros(B, dtype=torch.long, device=dev)
+            length = torch.zeros(B, dtype=torch.long, device=dev)
+            count = torch.zeros(B, dtype=torch.long, device=dev)
+            for t in range(limit):
+                td = env.step(run(td))
+                nxt = td["next"]
+                ended = nxt["done"].reshape(B) & (code == 0)
+                code = torch.where(ended, nxt["termination"].reshape(B), code)
+                length = torch.where(ended, t + 1, length)
+                if hierarchical:
+                    count = torch.where(ended, nxt["shield_interventions"].reshape(B), count)
+                if bool((code != 0).all()):
+                    break
+                td = step_mdp(td, keep_other=True)
+            codes[idx], steps[idx], interventions[idx] = code[:n], length[:n], count[:n]
+    base.fix_scenarios(None)
+    return EvalResult(codes=codes.cpu(), steps=steps.cpu(), interventions=interventions.cpu())

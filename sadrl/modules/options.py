@@ -1,0 +1,69 @@
+"""The twelve maneuver options: a lateral and a longitudinal part, each with a name.
+
+Option ``k`` combines lateral part ``k // 4`` (:data:`LATERAL`) with longitudinal part
+``k % 4`` (:data:`LONGITUDINAL`); :data:`OPTIONS` holds their names, e.g. ``OPTIONS[1] ==
+"keep_lane/maintain"``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+__all__ = [
+    "LATERAL", "LONGITUDINAL", "OPTIONS", "NUM_OPTIONS", "KEEP_LANE", "CHANGE_LEFT", "CHANGE_RIGHT",
+    "ACCELERATE", "MAINTAIN", "BRAKE", "HARD_BRAKE", "option_index", "split_option", "OptionConfig",
+]
+
+#: Lateral parts, in index order.
+LATERAL = ("keep_lane", "change_left", "change_right")
+#: Longitudinal parts, in index order.
+LONGITUDINAL = ("accelerate", "maintain", "brake", "hard_brake")
+KEEP_LANE, CHANGE_LEFT, CHANGE_RIGHT = range(3)
+ACCELERATE, MAINTAIN, BRAKE, HARD_BRAKE = range(4)
+#: Names of the twelve options, ``"<lateral>/<longitudinal>"``, in index order.
+OPTIONS = tuple(f"{lat}/{lon}" for lat in LATERAL for lon in LONGITUDINAL)
+NUM_OPTIONS = len(OPTIONS)
+
+
+def option_index(lateral: int | str, longitudinal: int | str) -> int:
+    """Index of the option with the given parts (indices or names)."""
+    lat = LATERAL.index(lateral) if isinstance(lateral, str) else int(lateral)
+    lon = LONGITUDINAL.index(longitudinal) if isinstance(longitudinal, str) else int(longitudinal)
+    return lat * len(LONGITUDINAL) + lon
+
+
+def split_option(option: Tensor) -> tuple[Tensor, Tensor]:
+    """``(lateral, longitudinal)`` parts of long option indices (any shape)."""
+    return torch.div(option, len(LONGITUDINAL), rounding_mode="floor"), option % len(LONGITUDINAL)
+
+
+@dataclass(frozen=True)
+class OptionConfig:
+    """What the options mean, and how the pilot executes them.
+
+    Attributes:
+        accelerations: target acceleration of each longitudinal part, in
+            :data:`LONGITUDINAL` order [m/s^2]: accelerate, maintain, brake, hard brake.
+        lane_change_duration: time a lane change takes from start to the target lane's
+            centre [s].
+        lateral_frequency: natural frequency of the lane-keeping error dynamics [rad/s].
+        lateral_damping: their damping ratio.
+        steering_time_constant: time constant of the steering-angle servo [s] (at least one
+            time step is used).
+    """
+
+    accelerations: tuple[float, float, float, float] = (1.5, 0.0, -3.5, -8.0)
+    lane_change_duration: float = 4.0
+    lateral_frequency: float = 1.5
+    lateral_damping: float = 0.9
+    steering_time_constant: float = 0.1
+
+    def __post_init__(self):
+        if len(self.accelerations) != len(LONGITUDINAL):
+            raise ValueError(f"OptionConfig.accelerations: need {len(LONGITUDINAL)} values, got {self.accelerations}")
+        for name in ("lane_change_duration", "lateral_frequency", "lateral_damping", "steering_time_constant"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"OptionConfig.{name}: must be positive, got {getattr(self, name)}")

@@ -1,0 +1,237 @@
+"""The pilot: a non-learned module that turns a maneuver option into the ego's control.
+
+Lateral: keep lane tracks the lane centre; a lane change follows a quintic lateral profile
+from the current position to the target lane's centre in ``lane_change_duration`` seconds,
+tracked by a curvature controller with feed-forward of the road's curvature and the
+profile's lateral acceleration, through a first-order steering-angle servo. A lane change
+is committed: once started, the lateral part of later options is ignored until it ends
+(the shield may abort it, see :func:`abort_lane_change`). A change towards a lane that does
+not exist is not started.
+
+Longitudinal: each part tracks its acceleration (:class:`~sadrl.modules.options.OptionConfig`)
+within the vehicle's limits (engine power above ``v_switch``, ``v_max``) and never below the
+acceleration that would stop the vehicle within the step.
+
+The maneuver state (:data:`PILOT_STATE`) lives in the tensordict under ``"pilot"``: the
+pilot reads ``("pilot", k)`` and writes the new state to ``("next", "pilot", k)``, the way
+TorchRL's recurrent modules carry their hidden state, and :func:`pilot_primer` puts it on
+an environment so that resets (full or partial) clear it.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torch import Tensor
+from torchrl.data import Composite, Unbounded
+from torchrl.envs import TensorDictPrimer
+
+from sadrl.envs import observation as ob
+from sadrl.envs.dynamics import VEHICLE_TYPE_2, VehicleParams
+from sadrl.modules.options import CHANGE_LEFT, CHANGE_RIGHT, KEEP_LANE, OptionConfig, split_option
+
+__all__ = ["PILOT_STATE", "Pilot", "pilot_step", "abort_lane_change", "pilot_state_spec", "pilot_primer"]
+
+#: The maneuver state, each ``(B,)``.
+PILOT_STATE = (
+    "direction",  # long: +1 lane change to the left, -1 to the right, 0 none
+    "target",  # long: index of the lane the change goes to (0 = leftmost)
+    "elapsed",  # float: time since the lane change started [s]
+    "offset0",  # float: lateral offset from the target lane's centre at the start [m], positive left
+)
+_EGO = {name: i for i, name in enumerate(ob.EGO_FEATURES)}
+
+
+def pilot_state_spec(batch_shape: torch.Size | tuple = (), device: torch.device | str | None = None) -> Composite:
+    """The spec of ``"pilot"``: a Composite of :data:`PILOT_STATE`."""
+    batch_shape = torch.Size(batch_shape)
+    kinds = {"direction": torch.long, "target": torch.long, "elapsed": torch.float32, "offset0": torch.float32}
+    return Composite(
+        {k: Unbounded(shape=batch_shape, dtype=kinds[k], device=device) for k in PILOT_STATE},
+        shape=batch_shape, device=device,
+    )
+
+
+def pilot_primer(batch_shape: torch.Size | tuple = (), device: torch.device | str | None = None) -> TensorDictPrimer:
+    """A :class:`~torchrl.envs.TensorDictPrimer` that sets the maneuver state to "none" at reset."""
+    return TensorDictPrimer(Composite(pilot=pilot_state_spec(batch_shape, device), shape=torch.Size(batch_shape),
+                                      device=device), default_value=0.0, reset_key="_reset")
+
+
+def _quintic(tau: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    """The smooth step ``10 t^3 - 15 t^4 + 6 t^5`` and its first two derivatives in ``t``."""
+    t2 = tau * tau
+    return (t2 * tau * (10 - 15 * tau + 6 * t2), t2 * (30 - 60 * tau + 30 * t2), tau * (60 - 180 * tau + 120 * t2))
+
+
+def _lane_frame(ego: Tensor, num_lanes: int) -> dict[str, Tensor]:
+    """Quantities the pilot reads from ``("observation", "ego")`` ``(B, F)``, unscaled."""
+    return dict(
+        v=ego[:, _EGO["speed"]] * ob.SPEED_SCALE,
+        delta=ego[:, _EGO["steering_angle"]],
+        lane=(ego[:, _EGO["lane_index"]] * max(num_lanes - 1, 1)).round().long(),
+        left=ego[:, _EGO["lane_left_exists"]] > 0.5,
+        right=ego[:, _EGO["lane_right_exists"]] > 0.5,
+        d=ego[:, _EGO["lateral_offset"]] * ob.LATERAL_SCALE,
+        heading=ego[:, _EGO["heading_error"]],
+        width=ego[:, _EGO["lane_width"]] * ob.LATERAL_SCALE,
+        curvature=ego[:, _EGO["lane_curvature"]] * ob.CURVATURE_SCALE,
+    )
+
+
+def pilot_step(
+    option: Tensor, ego: Tensor, state: dict[str, Tensor], num_lanes: int, dt: float,
+    vehicle: VehicleParams = VEHICLE_TYPE_2, options: OptionConfig = OptionConfig(),
+) -> tuple[Tensor, dict[str, Tensor]]:
+    """The control for one step of every sub-env, and the maneuver state after it.
+
+    Args:
+        option: ``(B,)`` long option indices.
+        ego: ``(B, F)`` ``("observation", "ego")`` (:data:`sadrl.envs.observation.EGO_FEATURES`).
+        state: the maneuver state, :data:`PILOT_STATE` each ``(B,)``.
+        num_lanes: lanes of the environment's bank (to read the lane index).
+        dt: the environment's time step [s].
+        vehicle: the ego's parameters.
+        options: what the options mean.
+
+    Returns:
+        ``(control, new_state)``: ``(B, 2)`` ``[steering velocity, acceleration]`` within the
+        vehicle's limits, and the state after the step.
+    """
+    f = _lane_frame(ego, num_lanes)
+    lat, lon = split_option(option.reshape(-1))
+    direction, target, elapsed, offset0 = (state[k] for k in PILOT_STATE)
+    # Start a lane change where none runs and the target lane exists.
+    want = torch.where(lat == CHANGE_LEFT, 1, torch.where(lat == CHANGE_RIGHT, -1, 0))
+    possible = torch.where(want > 0, f["left"], f["right"]) & (lat != KEEP_LANE)
+    start = (direction == 0) & possible
+    direction = torch.where(start, want, direction)
+    target = torch.where(start, f["lane"] - want, target)
+    elapsed = torch.where(start, 0.0, elapsed)
+    offset0 = torch.where(start, f["d"] + (target - f["lane"]).to(f["d"].dtype) * f["width"], offset0)
+    active = direction != 0
+    # Lateral error from the reference: the target lane's centre, or the own lane's.
+    e = torch.where(active, f["d"] + (target - f["lane"]).to(f["d"].dtype) * f["width"], f["d"])
+    T = options.lane_change_duration
+    # The profile's feed-forward looks ahead by the steering servo's lag.
+    tau = (elapsed / T).clamp(0.0, 1.0)
+    tau_ff = ((elapsed + max(options.steering_time_constant, dt)) / T).clamp(0.0, 1.0)
+    p, _, _ = _quintic(tau)
+    _, dp, ddp = _quintic(tau_ff)
+    _, dp_now, _ = _quintic(tau)
+    zero = torch.zeros_like(e)
+    e_ref = torch.where(active, offset0 * (1 - p), zero)
+    de_ref = torch.where(active, -offset0 * dp_now / T, zero)
+    dde_ref = torch.where(active, -offset0 * ddp / (T * T), zero)
+    v = f["v"].clamp_min(1.0)
+    # The observed offset is the box centre's, ``b`` ahead of the rear axle: it also moves
+    # sideways as the car yaws.
+    yaw_rate = f["v"] * torch.tan(f["delta"]) / vehicle.wheelbase
+    de = f["v"] * torch.sin(f["heading"]) + vehicle.b * yaw_rate * torch.cos(f["heading"])
+    w, z = options.lateral_frequency, options.lateral_damping
+    dde = dde_ref + 2 * z * w * (de_ref - de) + w * w * (e_ref - e)
+    kappa = f["curvature"] + dde / (v * v * torch.cos(f["heading"]).clamp_min(0.5))
+    delta_des = torch.atan(vehicle.wheelbase * kappa).clamp(vehicle.steer_min, vehicle.steer_max)
+    rate = (delta_des - f["delta"]) / max(options.steering_time_constant, dt)
+    rate = torch.minimum(torch.maximum(rate, (vehicle.steer_min - f["delta"]) / dt), (vehicle.steer_max - f["delta"]) / dt)
+    rate = rate.clamp(vehicle.steer_rate_min, vehicle.steer_rate_max)
+    # Longitudinal: the part's acceleration within the engine's and the speed's limits.
+    accel = torch.tensor(options.accelerations, dtype=e.dtype, device=e.device)[lon]
+    speed = f["v"]
+    a_hi = torch.minimum(vehicle.a_max * (vehicle.v_switch / speed.clamp_min(1e-3)).clamp_max(1.0),
+                         (vehicle.v_max - speed) / dt).clamp_min(0.0)
+    a_lo = torch.maximum(torch.full_like(speed, -vehicle.a_max), -speed.clamp_min(0.0) / dt)
+    accel = torch.minimum(torch.maximum(accel, a_lo), a_hi)
+    # The lane change ends when its time is up.
+    elapsed = torch.where(active, elapsed + dt, 0.0)
+    done = active & (elapsed >= T - 1e-4)
+    new = dict(direction=torch.where(done, 0, direction), target=torch.where(active & ~done, target, 0),
+               elapsed=torch.where(done, 0.0, elapsed), offset0=torch.where(active & ~done, offset0, 0.0))
+    return torch.stack((rate, accel), dim=-1), new
+
+
+def abort_lane_change(ego: Tensor, state: dict[str, Tensor], num_lanes: int, abort: Tensor) -> dict[str, Tensor]:
+    """Turn running lane changes where ``abort`` ``(B,)`` holds into a return to the lane they left.
+
+    The return is a lane change of its own (a fresh profile from the current position); it
+    is committed like any other.
+    """
+    f = _lane_frame(ego, num_lanes)
+    direction, target = state["direction"], state["target"]
+    abort = abort & (direction != 0)
+    origin = target + direction  # a change to the left went from lane target + 1
+    back = origin - f["lane"]
+    return dict(
+        direction=torch.where(abort, -direction, direction),
+        target=torch.where(abort, origin, target),
+        elapsed=torch.where(abort, 0.0, state["elapsed"]),
+        offset0=torch.where(abort, f["d"] - back.to(f["d"].dtype) * f["width"], state["offset0"]),
+    )
+
+
+class Pilot(TensorDictModuleBase):
+    """:func:`pilot_step` as a ``TensorDictModule``.
+
+    Reads ``option_key``, ``("observation", "ego")`` and ``("pilot", k)``; writes ``"action"``
+    (the simulator's control) and ``("next", "pilot", k)``. Without a ``"pilot"`` entry
+    (no primer on the env) it starts from "no maneuver".
+
+    Args:
+        num_lanes: lanes of the environment's bank.
+        dt: the environment's time step [s].
+        vehicle: the ego's parameters.
+        options: what the options mean.
+        option_key: where the high-level policy writes the option.
+
+    Examples:
+        >>> from sadrl.envs import HighwayEnv
+        >>> from sadrl.envs.builders import random_traffic_bank
+        >>> env = HighwayEnv(random_traffic_bank(4), batch_size=2)
+        >>> pilot = Pilot.for_env(env)
+        >>> td = env.reset().set("option", torch.tensor([1, 5]))
+        >>> pilot(td)["action"].shape
+        torch.Size([2, 2])
+    """
+
+    def __init__(self, num_lanes: int, dt: float, vehicle: VehicleParams = VEHICLE_TYPE_2,
+                 options: OptionConfig | None = None, option_key: str = "option"):
+        super().__init__()
+        self.num_lanes, self.dt, self.vehicle = int(num_lanes), float(dt), vehicle
+        self.options = options or OptionConfig()
+        self.option_key = option_key
+        self.in_keys = [option_key, ("observation", "ego"), *(("pilot", k) for k in PILOT_STATE)]
+        self.out_keys = ["action", *(("next", "pilot", k) for k in PILOT_STATE)]
+
+    @classmethod
+    def for_env(cls, env, options: OptionConfig | None = None, option_key: str = "option") -> "Pilot":
+        """A pilot for a :class:`~sadrl.envs.HighwayEnv` (or an env that wraps one)."""
+        base = getattr(env, "base_env", env)
+        dts = base.bank.dt.unique()
+        if dts.numel() != 1:
+            raise ValueError(f"Pilot.for_env: the bank mixes time steps {dts.tolist()}; the pilot needs one")
+        return cls(base.bank.num_lanes, float(dts[0]), base.config.vehicle, options, option_key)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        option = tensordict.get(self.option_key)
+        ego = tensordict.get(("observation", "ego"))
+        state = self.read_state(tensordict)
+        control, new = pilot_step(option.reshape(-1), ego.reshape(-1, ego.shape[-1]), state, self.num_lanes, self.dt,
+                                  self.vehicle, self.options)
+        tensordict.set("action", control.reshape(*tensordict.batch_size, 2))
+        for k in PILOT_STATE:
+            tensordict.set(("next", "pilot", k), new[k].reshape(tensordict.batch_size))
+        return tensordict
+
+    def read_state(self, tensordict: TensorDictBase) -> dict[str, Tensor]:
+        """The maneuver state in ``tensordict``, flattened to ``(B,)`` (zeros where absent)."""
+        ego = tensordict.get(("observation", "ego"))
+        n = ego.reshape(-1, ego.shape[-1]).shape[0]
+        state = {}
+        for k in PILOT_STATE:
+            value = tensordict.get(("pilot", k), None)
+            if value is None:
+                dtype = torch.long if k in ("direction", "target") else ego.dtype
+                value = torch.zeros(n, dtype=dtype, device=ego.device)
+            state[k] = value.reshape(n)
+        return state
