@@ -1,0 +1,47 @@
+"""Helpers for the hierarchy tests: drive a hierarchical env with a high-level policy."""
+
+import torch
+from torchrl.envs.utils import step_mdp
+
+from sadrl.modules.hierarchy import hierarchical_policy, make_env
+
+
+class Schedule(torch.nn.Module):
+    """A high-level policy that plays ``options(step)`` (an int, or a ``(B,)`` tensor)."""
+
+    def __init__(self, options):
+        super().__init__()
+        self.options, self.t = options, 0
+        self.in_keys, self.out_keys = [("observation", "ego")], ["option"]
+
+    def forward(self, td):
+        value = torch.as_tensor(self.options(self.t), dtype=torch.long)
+        td.set("option", value.expand(td.batch_size).clone())
+        self.t += 1
+        return td
+
+
+def drive(bank, options, steps, batch_size=1, stop_when_done=True, **env_kwargs):
+    """Run ``steps`` steps; returns the per-step tensordicts (input and ``"next"``) and the pilot."""
+    from tensordict.nn import TensorDictModuleBase
+
+    class _High(TensorDictModuleBase):
+        def __init__(self):
+            super().__init__()
+            self.sched = Schedule(options)
+            self.in_keys, self.out_keys = self.sched.in_keys, self.sched.out_keys
+
+        def forward(self, td):
+            return self.sched(td)
+
+    env, pilot = make_env(bank, batch_size=batch_size, **env_kwargs)
+    policy = hierarchical_policy(_High(), pilot)
+    td = env.reset()
+    out = []
+    for _ in range(steps):
+        td = env.step(policy(td))
+        out.append(td.clone())
+        if stop_when_done and bool(td["next", "done"].all()):
+            break
+        td = step_mdp(td, keep_other=True)
+    return out, env, pilot

@@ -1,0 +1,80 @@
+"""Baselines and evaluation: maintain collides in type A, the rule-based driver does not."""
+
+import pytest
+import torch
+
+from sadrl.envs.builders import make_bank, random_traffic_bank
+from sadrl.envs.metrics import REASONS
+from sadrl.evaluate import evaluate
+from sadrl.modules.baselines import ConstantOption, RandomOption, RuleBasedDriver, maintain_policy
+from sadrl.modules.options import option_index
+from sadrl.modules.shield import ShieldConfig
+from sadrl.scenarios.synthetic import generate
+
+
+@pytest.fixture(scope="module")
+def type_a():
+    g = torch.Generator().manual_seed(11)
+    return make_bank([generate("A", g) for _ in range(12)])
+
+
+def test_maintain_collides_in_type_a_and_the_rule_based_driver_does_not(type_a):
+    maintain = evaluate(maintain_policy(), type_a, shield=ShieldConfig(enabled=False))
+    assert maintain.counts["collision"] == type_a.batch_size[0]
+    rule = evaluate(RuleBasedDriver(), type_a)
+    assert rule.counts["collision"] == 0
+    assert rule.goal_rate >= 0.75
+
+
+def test_the_shield_turns_maintain_into_braking_and_counts_it(type_a):
+    r = evaluate(maintain_policy(), type_a)
+    assert (r.interventions > 0).all()  # maintain was replaced every time...
+    assert r.counts["collision"] < type_a.batch_size[0]  # ...and some collisions avoided
+
+
+def test_evaluate_plays_every_scenario_once_and_shares_sum_to_one():
+    b = random_traffic_bank(10, seed=4)
+    r = evaluate(RandomOption(seed=1), b, batch_size=4)  # 3 batches, the last one padded
+    assert r.episodes == 10 and set(r.counts) == set(REASONS)
+    assert sum(r.shares.values()) == pytest.approx(1.0)
+    assert (r.steps > 0).all() and (r.codes > 0).all()
+    again = evaluate(RandomOption(seed=1), b, batch_size=10)
+    # Each scenario's first step is the same whatever the batch; the random draws differ, so
+    # compare a deterministic policy instead.
+    a = evaluate(ConstantOption("keep_lane/maintain"), b, batch_size=3)
+    c = evaluate(ConstantOption("keep_lane/maintain"), b, batch_size=10)
+    assert torch.equal(a.codes, c.codes) and torch.equal(a.steps, c.steps)
+    assert again.episodes == 10
+    assert "share/goal_reached" in r.summary()
+
+
+def test_random_option_respects_the_mask_and_is_seeded():
+    from tensordict import TensorDict
+
+    mask = torch.zeros(1000, 12, dtype=torch.bool)
+    mask[:, [1, 5]] = True
+    td = TensorDict({"observation": {"ego": torch.zeros(1000, 12)}, "action_mask": mask}, batch_size=[1000])
+    out = RandomOption(seed=0)(td.clone())["option"]
+    assert set(out.tolist()) == {1, 5}
+    assert torch.equal(out, RandomOption(seed=0)(td.clone())["option"])
+    free = RandomOption(seed=0, respect_mask=False)(td.clone())["option"]
+    assert len(set(free.tolist())) == 12
+
+
+def test_rule_based_driver_brakes_for_a_slow_lead_and_passes_when_allowed():
+    from tensordict import TensorDict
+
+    from sadrl.envs.observation import EGO_FEATURES, NEIGHBOR_FEATURES, NEIGHBOR_SLOTS
+
+    ego = torch.zeros(2, len(EGO_FEATURES))
+    ego[:, EGO_FEATURES.index("speed")] = 30.0 / 40.0
+    nb = torch.zeros(2, 6, 4)
+    nb[..., NEIGHBOR_FEATURES.index("gap")] = 1.0
+    lead = NEIGHBOR_SLOTS.index("lead")
+    nb[:, lead] = torch.tensor([25.0 / 100.0, -15.0 / 40.0, 0.0, 1.0])  # 25 m ahead, 15 m/s slower
+    mask = torch.ones(2, 12, dtype=torch.bool)
+    mask[1, 4:] = False  # sub-env 1 may not change lanes
+    td = TensorDict({"observation": {"ego": ego, "neighbors": nb}, "action_mask": mask}, batch_size=[2])
+    out = RuleBasedDriver()(td)["option"].tolist()
+    assert out[0] // 4 == 1  # passes on the left (brakes only if the lead is very close)
+    assert out[1] == option_index("keep_lane", "hard_brake")  # 15^2 / (2 * 21) = 5.4 m/s^2 needed

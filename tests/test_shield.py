@@ -1,0 +1,157 @@
+"""The shield: its predictions, its mask, its enforcement, and masked sampling."""
+
+import pytest
+import torch
+
+from .hierarchy_helpers import drive
+from .scenarios import bank, free_road_goal, lane_y
+from sadrl.envs.builders import follow_lane, random_traffic_bank
+from sadrl.modules.baselines import RandomOption
+from sadrl.modules.hierarchy import hierarchical_policy, make_env
+from sadrl.modules.networks import make_option_actor
+from sadrl.modules.options import OPTIONS, option_index
+from sadrl.modules.pilot import PILOT_STATE
+from sadrl.modules.shield import ShieldConfig, crossing_times, lane_change_safe, predicted_contact, safest_allowed
+from sadrl.scenarios.synthetic import generate
+from sadrl.envs.builders import make_bank
+
+
+def allowed(td):
+    return {OPTIONS[k] for k in td["action_mask"][0].nonzero()[:, 0].tolist()}
+
+
+def test_predicted_contact_against_hand_computed_times():
+    times = torch.linspace(0.1, 3.0, 30)
+    accel = torch.tensor([0.0, -4.0])
+    # A stopped car 20 m ahead of an ego at 20 m/s: at constant speed contact at 1.0 s;
+    # braking at 4 m/s^2 (it would stop after 50 m) covers 20 t - 2 t^2 = 20 m at t = 1.13 s.
+    gap, rel = torch.tensor([[20.0]]), torch.tensor([[-20.0]])
+    hit = predicted_contact(gap, rel, torch.tensor([[True]]), torch.tensor([False]), torch.tensor([20.0]), accel, times)
+    first = torch.where(hit, times, torch.inf).amin(-1)[0, :, 0]
+    assert first[0] == pytest.approx(1.0, abs=1e-5)
+    assert first[1] == pytest.approx(1.2, abs=1e-5)  # the first sample past 1.13 s
+    # A follower 10 m behind, 5 m/s faster: contact at 2 s at constant speed, never if we speed up by 4 m/s^2.
+    hit = predicted_contact(torch.tensor([[10.0]]), torch.tensor([[5.0]]), torch.tensor([[True]]), torch.tensor([True]),
+                            torch.tensor([20.0]), torch.tensor([0.0, 4.0]), times)
+    first = torch.where(hit, times, torch.inf).amin(-1)[0, :, 0]
+    assert first[0] == pytest.approx(2.0, abs=1e-5) and torch.isinf(first[1])
+    # Absent vehicles never collide.
+    hit = predicted_contact(gap, rel, torch.tensor([[False]]), torch.tensor([False]), torch.tensor([20.0]), accel, times)
+    assert not hit.any()
+
+
+def test_lane_change_gap_rules():
+    cfg = ShieldConfig(min_gap=5.0, min_ttc=3.0)
+    present = torch.tensor([[True, True]])
+    ok = lambda g, r: bool(lane_change_safe(torch.tensor([g]), torch.tensor([r]), present, cfg))  # noqa: E731
+    assert ok([30.0, 30.0], [0.0, 0.0])
+    assert not ok([4.0, 30.0], [0.0, 0.0])  # lead too close
+    assert not ok([30.0, 4.0], [5.0, -5.0])  # follower too close even if slower
+    assert not ok([20.0, 30.0], [-8.0, 0.0])  # lead 8 m/s slower: 2.5 s to contact
+    assert ok([20.0, 30.0], [-6.0, 0.0])  # 3.3 s
+    assert not ok([30.0, 25.0], [0.0, 10.0])  # follower 10 m/s faster: 2.5 s
+    assert bool(lane_change_safe(torch.tensor([[1.0, 1.0]]), torch.zeros(1, 2), torch.tensor([[False, False]]), cfg))
+
+
+def test_crossing_times_of_the_quintic():
+    enter, leave = crossing_times(torch.tensor([3.5]), 1.61, 4.0)
+    # The body enters the target lane after a lateral move of (3.5 - 1.61) / 2 = 0.945 m (27 %)
+    # and leaves its own after 2.555 m (73 %): symmetric about the middle of the change.
+    assert 0 < enter.item() < 2.0 < leave.item() < 4.0
+    assert enter.item() + leave.item() == pytest.approx(4.0, abs=0.05)
+
+
+def test_safest_allowed_keeps_allowed_options_and_replaces_the_others():
+    mask = torch.zeros(3, 12, dtype=torch.bool)
+    mask[:, [option_index("keep_lane", "brake"), option_index("keep_lane", "hard_brake")]] = True
+    mask[2, option_index("change_left", "maintain")] = True
+    req = torch.tensor([option_index("keep_lane", "brake"), option_index("keep_lane", "accelerate"),
+                        option_index("change_left", "accelerate")])
+    out = safest_allowed(req, mask)
+    assert [OPTIONS[k] for k in out.tolist()] == ["keep_lane/brake", "keep_lane/brake", "change_left/maintain"]
+
+
+def test_mask_blocks_missing_and_occupied_lanes():
+    # Leftmost lane: no change to the left. A car beside us in the right lane: no change right.
+    sc = free_road_goal(speed=25.0, goal=(990.0, 1000.0), horizon=300, num_lanes=2, lane=0)
+    sc.tracks = [follow_lane(sc.lanes[1], 52.0, 25.0, sc.horizon + 1, sc.dt)]
+    env, _ = make_env(bank(sc))
+    td = env.reset()
+    assert allowed(td) == {f"keep_lane/{p}" for p in ("accelerate", "maintain", "brake", "hard_brake")}
+    # The same road with the neighbour lane free: both lateral parts that exist are allowed.
+    sc.tracks = []
+    env, _ = make_env(bank(sc))
+    assert {o.split("/")[0] for o in allowed(env.reset())} == {"keep_lane", "change_right"}
+
+
+def test_mask_forbids_options_that_run_into_a_stopped_car():
+    sc = free_road_goal(speed=20.0, goal=(990.0, 1000.0), horizon=300, num_lanes=1, lane=0)
+    sc.tracks = [follow_lane(sc.lanes[0], 50.0 + 4.508 + 40.0, 0.0, sc.horizon + 1, sc.dt)]  # 40 m gap, stopped
+    env, _ = make_env(bank(sc))
+    # 40 m at 20 m/s: maintain and accelerate meet it within 3 s; braking at 3.5 m/s^2 does
+    # too (20 t - 1.75 t^2 = 40 at t = 2.8 s); hard braking (8 m/s^2) stops after 25 m.
+    assert allowed(env.reset()) == {"keep_lane/hard_brake"}
+
+
+def test_shield_never_lets_a_masked_option_through_over_10000_random_steps():
+    g = torch.Generator().manual_seed(3)
+    scenarios = [generate(kind, g) for kind in ("A", "B", "cutout") for _ in range(6)]
+    env, pilot = make_env(make_bank(scenarios), batch_size=50, seed=1)
+    policy = hierarchical_policy(RandomOption(seed=0, respect_mask=False), pilot)
+    r = env.rollout(200, policy, break_when_any_done=False)  # 50 x 200 = 10,000 steps, with resets
+    mask, executed, requested = r["action_mask"], r["next", "executed_option"], r["option"]
+    assert mask.gather(-1, executed[..., None]).all()
+    outside = ~mask.gather(-1, requested[..., None])[..., 0]
+    assert outside.sum() > 1000  # the random policy often asks for masked options...
+    assert torch.equal(r["next", "shield_intervened"], outside)  # ...each is recorded...
+    assert torch.equal(executed[~outside], requested[~outside])  # ...and allowed ones pass unchanged
+    # ...and counted per episode (reset to 0 with each new episode).
+    count, prev = r["next", "shield_interventions"], r["shield_interventions"]
+    assert torch.equal(count, prev + outside.long())
+    first = r["shield_interventions"][:, 0]
+    assert (first == 0).all()
+
+
+def test_masked_categorical_actor_never_samples_a_masked_option():
+    env, pilot = make_env(random_traffic_bank(16, seed=2), batch_size=64, seed=0)
+    actor = make_option_actor(env, hidden=(32,))
+    r = env.rollout(60, hierarchical_policy(actor, pilot), break_when_any_done=False)
+    assert not r["action_mask"].all()  # the mask has work to do
+    assert r["action_mask"].gather(-1, r["option"][..., None]).all()
+    assert not r["next", "shield_intervened"].any()
+
+
+def test_running_lane_change_is_aborted_when_the_target_lane_closes():
+    # A fast car approaches from behind in the target lane; when the ego starts the change it
+    # is too far to matter (TTC > 3 s), later it is not.
+    sc = free_road_goal(speed=20.0, goal=(990.0, 1000.0), horizon=300, num_lanes=2, lane=1)
+    # 45.5 m gap, 14 m/s faster: TTC 3.25 s at the start, below 3 s half a second later.
+    sc.tracks = [follow_lane(sc.lanes[0], 0.0, 34.0, sc.horizon + 1, sc.dt)]
+    plan = lambda t: option_index("change_left", "maintain")  # noqa: E731
+    out, env, _ = drive(bank(sc), plan, 60)
+    dirs = [int(td["next", "pilot", "direction"]) for td in out]
+    assert dirs[0] == 1
+    assert -1 in dirs  # aborted: the pilot heads back to the lane it left
+    assert all(int(td["next", "termination"]) == 0 for td in out)
+    assert round(out[-1]["next", "observation", "ego"][0, 3].item()) == 1  # back in the right lane
+
+
+def test_shield_switched_off_allows_everything():
+    env, pilot = make_env(random_traffic_bank(8, seed=1), batch_size=8, shield=ShieldConfig(enabled=False))
+    policy = hierarchical_policy(RandomOption(seed=0, respect_mask=False), pilot)
+    r = env.rollout(30, policy, break_when_any_done=False)
+    assert r["action_mask"].all() and not r["next", "shield_intervened"].any()
+    assert torch.equal(r["next", "executed_option"], r["option"])
+
+
+def test_shield_without_pilot_state_raises_a_clear_error():
+    from torchrl.envs import TransformedEnv
+    from sadrl.envs import HighwayEnv
+    from sadrl.modules.pilot import Pilot
+    from sadrl.modules.shield import Shield
+
+    base = HighwayEnv(random_traffic_bank(4))
+    env = TransformedEnv(base, Shield.for_env(base, Pilot.for_env(base)))
+    with pytest.raises(KeyError, match="pilot_primer"):
+        env.reset()
+    assert PILOT_STATE
