@@ -67,3 +67,24 @@ def test_vector_env_steps_and_autoresets_same_step(traffic):
             assert (venv._td["state", "t"][done] == 0).all()  # the returned one is the new episode's first
             finished += int(done.sum())
     assert finished > 8
+
+
+def test_hierarchical_view_passes_the_checker_and_publishes_the_mask(traffic):
+    from sadrl.modules.gym_view import OPTIONS_GYM_ID, HighwayOptionsGymEnv
+
+    check_env(HighwayOptionsGymEnv(traffic), skip_render_check=True)
+    env = gym.make(OPTIONS_GYM_ID)
+    obs, info = env.reset(seed=0)
+    assert env.action_space.n == 12 and obs["action_mask"].shape == (12,)
+    assert np.array_equal(obs["action_mask"].astype(bool), info["action_mask"])
+    rng = np.random.default_rng(0)
+    intervened = 0
+    for _ in range(100):
+        a = int(rng.integers(12))  # ignores the mask on purpose
+        mask = env.unwrapped.action_masks()
+        obs, reward, terminated, truncated, info = env.step(a)
+        assert mask[info["executed_option"]] and info["shield_intervened"] == (not mask[a])
+        intervened += info["shield_intervened"]
+        if terminated or truncated:
+            obs, info = env.reset()
+    assert intervened > 0

@@ -162,3 +162,6 @@ class HighwayVectorEnv(_TorchBacked, VectorEnv):
 def _register() -> None:
     if GYM_ID not in gym.registry:
         gym.register(id=GYM_ID, entry_point="sadrl.envs.gym_view:HighwayGymEnv")
+    # The hierarchical view lives with the pilot and the shield (imported when made).
+    if "sadrl/HighwayOptions-v0" not in gym.registry:
+        gym.register(id="sadrl/HighwayOptions-v0", entry_point="sadrl.modules.gym_view:HighwayOptionsGymEnv")

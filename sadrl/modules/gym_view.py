@@ -1,0 +1,93 @@
+"""A gymnasium view of the hierarchical environment: ``Discrete(12)`` options, the mask included.
+
+``gymnasium.make("sadrl/HighwayOptions-v0")`` gives one sub-env whose action is an option
+index; the pilot and the shield run inside. The shield's mask is in the observation
+(``"action_mask"``, ``MultiBinary(12)``), in ``info["action_mask"]`` and from
+:meth:`HighwayOptionsGymEnv.action_masks` (the method sb3-contrib's ``MaskablePPO`` calls).
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium import spaces
+from torchrl.envs.utils import step_mdp
+
+from sadrl.envs.bank import ScenarioBank
+from sadrl.envs.config import HighwayConfig
+from sadrl.envs.gym_view import observation_space
+from sadrl.envs.metrics import Termination
+from sadrl.modules.hierarchy import make_env
+from sadrl.modules.options import NUM_OPTIONS, OptionConfig
+from sadrl.modules.shield import ShieldConfig
+
+__all__ = ["OPTIONS_GYM_ID", "HighwayOptionsGymEnv"]
+
+OPTIONS_GYM_ID = "sadrl/HighwayOptions-v0"
+_OBS_KEYS = ("ego", "neighbors", "goal")
+
+
+class HighwayOptionsGymEnv(gym.Env):
+    """One sub-env of the hierarchical environment behind the gymnasium API.
+
+    Args:
+        bank: scenarios (default: a small random-traffic bank).
+        config: environment settings.
+        device: torch device of the simulation.
+        seed: seed used until ``reset(seed=...)`` sets another.
+        options: what the options mean.
+        shield: the shield's thresholds (``ShieldConfig(enabled=False)``: no shield).
+
+    ``info`` holds ``"termination"`` (the reason's name), ``"action_mask"`` (bool, 12),
+    ``"shield_intervened"`` and ``"executed_option"`` (what the pilot executed).
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, bank: ScenarioBank | None = None, config: HighwayConfig | None = None,
+                 device: str | torch.device = "cpu", seed: int = 0, options: OptionConfig | None = None,
+                 shield: ShieldConfig | None = None):
+        if bank is None:
+            from sadrl.envs.builders import random_traffic_bank
+
+            bank = random_traffic_bank(32, seed=0)
+        self.env, self.pilot = make_env(bank, 1, config, device, seed, options, shield)
+        base = observation_space(self.env.base_env)
+        self.observation_space = spaces.Dict({**base.spaces, "action_mask": spaces.MultiBinary(NUM_OPTIONS)})
+        self.action_space = spaces.Discrete(NUM_OPTIONS)
+        self._td = None
+
+    def _obs(self, td) -> dict[str, np.ndarray]:
+        out = {k: td["observation", k][0].cpu().numpy() for k in _OBS_KEYS}
+        out["action_mask"] = td["action_mask"][0].cpu().numpy().astype(np.int8)
+        return out
+
+    def action_masks(self) -> np.ndarray:
+        """The options the shield allows now, ``(12,)`` bool."""
+        if self._td is None:
+            raise RuntimeError("HighwayOptionsGymEnv.action_masks called before reset")
+        return self._td["action_mask"][0].cpu().numpy()
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self.env.set_seed(seed)
+        self._td = self.env.reset()
+        return self._obs(self._td), {"termination": "running", "action_mask": self.action_masks()}
+
+    def step(self, action):
+        if self._td is None:
+            raise RuntimeError("HighwayOptionsGymEnv.step called before reset")
+        option = int(np.asarray(action).reshape(()))
+        if not 0 <= option < NUM_OPTIONS:
+            raise ValueError(f"HighwayOptionsGymEnv.step: option {option} outside [0, {NUM_OPTIONS})")
+        self._td["option"] = torch.tensor([option], device=self.env.device)
+        out = self.env.step(self.pilot(self._td))
+        nxt = out["next"]
+        self._td = step_mdp(out, keep_other=True)
+        info = {"termination": Termination(int(nxt["termination"][0])).label, "action_mask": self.action_masks(),
+                "shield_intervened": bool(nxt["shield_intervened"][0]),
+                "executed_option": int(nxt["executed_option"][0])}
+        return (self._obs(nxt), float(nxt["reward"][0, 0]), bool(nxt["terminated"][0, 0]),
+                bool(nxt["truncated"][0, 0]), info)
