@@ -13,7 +13,7 @@ from sadrl.envs.builders import random_traffic_bank
 from sadrl.envs.config import HighwayConfig
 from sadrl.envs.highway import HighwayEnv
 
-__all__ = ["machine_info", "bench_env"]
+__all__ = ["machine_info", "bench_env", "bench_stack"]
 
 
 def machine_info(device: str) -> dict:
@@ -72,5 +72,47 @@ def bench_env(batch_sizes=(1, 256, 4096, 16384), vehicles: int = 24, steps: int 
         dt = sorted(times)[len(times) // 2]  # the median of the repeats
         row = {"B": B, "steps": n, "repeats": repeats, "env_steps_per_s": B * n / dt, "ms_per_step": 1e3 * dt / n}
         log(f"B={B:>6}  {row['env_steps_per_s']:>12,.0f} env-steps/s  {row['ms_per_step']:8.3f} ms/step")
+        rows.append(row)
+    return rows
+
+
+def bench_stack(batch_sizes=(256, 4096), vehicles: int = 24, steps: int | None = None, device: str = "cpu",
+                compile: bool = True, scenarios: int = 64, repeats: int = 3, policy: str = "actor",
+                log=print) -> list[dict]:
+    """Env-steps per second of the full hierarchical stack: high-level policy, pilot, shield, env.
+
+    Args:
+        batch_sizes, vehicles, steps, device, compile, scenarios, repeats, log: as for :func:`bench_env`
+            (``compile`` also compiles the pilot and the shield's mask).
+        policy: ``"actor"`` (the masked categorical actor's MLP, 64 x 64, sampling) or
+            ``"rule"`` (the rule-based driver).
+
+    Returns:
+        One row per batch size, as :func:`bench_env`'s, with ``"policy"``.
+    """
+    from sadrl.modules.baselines import RuleBasedDriver
+    from sadrl.modules.hierarchy import hierarchical_policy, make_env
+    from sadrl.modules.networks import make_option_actor
+
+    bank = random_traffic_bank(scenarios, num_vehicles=vehicles, horizon=300, seed=0)
+    rows = []
+    for B in batch_sizes:
+        env, pilot = make_env(bank, batch_size=B, config=HighwayConfig(compile=compile), device=device, seed=0)
+        high = make_option_actor(env).to(env.device) if policy == "actor" else RuleBasedDriver(env.base_env.config.sensor_range)
+        run = hierarchical_policy(high, pilot)
+        n = steps or max(20, min(1000, 100_000 // B))
+        with torch.no_grad():
+            env.rollout(5, run, break_when_any_done=False)  # warm-up (and compilation)
+            times = []
+            for _ in range(repeats):
+                _sync(device)
+                t0 = time.perf_counter()
+                env.rollout(n, run, break_when_any_done=False)
+                _sync(device)
+                times.append(time.perf_counter() - t0)
+        dt = sorted(times)[len(times) // 2]
+        row = {"B": B, "steps": n, "repeats": repeats, "policy": policy, "env_steps_per_s": B * n / dt,
+               "ms_per_step": 1e3 * dt / n}
+        log(f"B={B:>6}  {row['env_steps_per_s']:>12,.0f} env-steps/s  {row['ms_per_step']:8.3f} ms/step  ({policy})")
         rows.append(row)
     return rows

@@ -17,11 +17,17 @@ def _bench(args: argparse.Namespace) -> int:
     torch.set_num_threads(args.threads)
     info = machine_info(args.device)
     print(" | ".join(f"{k}: {v}" for k, v in info.items()))
-    rows = bench_env(tuple(args.batch), vehicles=args.vehicles, steps=args.steps, device=args.device,
-                     compile=not args.no_compile)
+    if args.what == "stack":
+        from sadrl.bench import bench_stack
+
+        rows = bench_stack(tuple(args.batch), vehicles=args.vehicles, steps=args.steps, device=args.device,
+                           compile=not args.no_compile, policy=args.policy)
+    else:
+        rows = bench_env(tuple(args.batch), vehicles=args.vehicles, steps=args.steps, device=args.device,
+                         compile=not args.no_compile)
     if args.json:
-        atomic_write_json(args.json, {"machine": info, "compile": not args.no_compile, "vehicles": args.vehicles,
-                                      "rows": rows})
+        atomic_write_json(args.json, {"machine": info, "what": args.what, "compile": not args.no_compile,
+                                      "vehicles": args.vehicles, "rows": rows})
         print(f"wrote {args.json}")
     return 0
 
@@ -135,6 +141,17 @@ def build_parser() -> argparse.ArgumentParser:
     env.add_argument("--no-compile", action="store_true", help="run the step eagerly")
     env.add_argument("--json", default=None, help="also write the rows to this JSON file")
     env.set_defaults(func=_bench)
+    stack = bench_sub.add_parser("stack", help="env-steps/s of the hierarchical stack: policy, pilot, shield, env")
+    stack.add_argument("--batch", type=int, nargs="+", default=[256, 4096], help="batch sizes B")
+    stack.add_argument("--policy", choices=["actor", "rule"], default="actor", help="high-level policy")
+    for flag, kw in (("--vehicles", dict(type=int, default=24, help="other vehicles per scenario")),
+                     ("--steps", dict(type=int, default=None, help="rollout length per row")),
+                     ("--device", dict(default="cpu", help="torch device, e.g. cpu or cuda")),
+                     ("--threads", dict(type=int, default=1, help="torch threads (default 1)")),
+                     ("--no-compile", dict(action="store_true", help="run eagerly")),
+                     ("--json", dict(default=None, help="also write the rows to this JSON file"))):
+        stack.add_argument(flag, **kw)
+    stack.set_defaults(func=_bench)
     scen = sub.add_parser("scenarios", help="scenario files")
     scen_sub = scen.add_subparsers(dest="what", required=True)
     inspect = scen_sub.add_parser("inspect", help="one summary line per CommonRoad file; exit 1 if any fails")

@@ -30,6 +30,15 @@ def test_bench_env_writes_json(tmp_path, capsys):
     assert "env-steps/s" in capsys.readouterr().out
 
 
+def test_bench_stack_writes_json(tmp_path, capsys):
+    out = tmp_path / "s.json"
+    args = ["bench", "stack", "--batch", "3", "--steps", "4", "--no-compile", "--policy", "rule", "--json", str(out)]
+    assert main(args) == 0
+    data = json.loads(out.read_text())
+    (row,) = data["rows"]
+    assert data["what"] == "stack" and row["policy"] == "rule" and row["B"] == 3 and row["env_steps_per_s"] > 0
+
+
 def test_render_writes_a_png(tmp_path, capsys):
     good = tmp_path / "good.xml"
     good.write_text(MINIMAL)

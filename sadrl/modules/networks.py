@@ -67,7 +67,7 @@ def _mlp(num_in: int, num_out: int, hidden: Sequence[int], activation=nn.Tanh) -
     return MLP(in_features=num_in, out_features=num_out, num_cells=list(hidden), activation_class=activation)
 
 
-def make_option_actor(env, hidden: Sequence[int] = (256, 256), mask_key: str = "action_mask",
+def make_option_actor(env, hidden: Sequence[int] = (64, 64), mask_key: str = "action_mask",
                       option_key: str = "option") -> ProbabilisticActor:
     """The high-level actor: ``MaskedCategorical`` over the twelve options from an MLP.
 
@@ -83,13 +83,13 @@ def make_option_actor(env, hidden: Sequence[int] = (256, 256), mask_key: str = "
     )
 
 
-def make_value_network(env, hidden: Sequence[int] = (256, 256)) -> TensorDictSequential:
+def make_value_network(env, hidden: Sequence[int] = (64, 64)) -> TensorDictSequential:
     """State-value network for actor-critic losses: writes ``"state_value"``."""
     flat = ObservationFlattener.from_env(env)
     return TensorDictSequential(flat, ValueOperator(_mlp(flat.num_features, 1, hidden), in_keys=["features"]))
 
 
-def make_q_network(env, hidden: Sequence[int] = (256, 256), mask_key: str = "action_mask",
+def make_q_network(env, hidden: Sequence[int] = (64, 64), mask_key: str = "action_mask",
                    option_key: str = "option", num_outputs_per_option: int = 1) -> TensorDictSequential:
     """Q-network head over the options for value-based losses (DQN).
 
@@ -114,7 +114,7 @@ def make_q_network(env, hidden: Sequence[int] = (256, 256), mask_key: str = "act
         out_keys=[option_key, "action_value", "chosen_action_value"]))
 
 
-def make_continuous_actor(env, hidden: Sequence[int] = (256, 256)) -> ProbabilisticActor:
+def make_continuous_actor(env, hidden: Sequence[int] = (64, 64)) -> ProbabilisticActor:
     """The no-hierarchy ablation's actor: a ``TanhNormal`` over the control within its bounds.
 
     Writes ``"action"`` ``[steering velocity, acceleration]`` and its log-probability; use it

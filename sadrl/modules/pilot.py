@@ -183,6 +183,7 @@ class Pilot(TensorDictModuleBase):
         vehicle: the ego's parameters.
         options: what the options mean.
         option_key: where the high-level policy writes the option.
+        compile: run :func:`pilot_step` through ``torch.compile``.
 
     Examples:
         >>> from sadrl.envs import HighwayEnv
@@ -195,8 +196,9 @@ class Pilot(TensorDictModuleBase):
     """
 
     def __init__(self, num_lanes: int, dt: float, vehicle: VehicleParams = VEHICLE_TYPE_2,
-                 options: OptionConfig | None = None, option_key: str = "option"):
+                 options: OptionConfig | None = None, option_key: str = "option", compile: bool = False):
         super().__init__()
+        self._step_fn = torch.compile(pilot_step, dynamic=False) if compile else pilot_step
         self.num_lanes, self.dt, self.vehicle = int(num_lanes), float(dt), vehicle
         self.options = options or OptionConfig()
         self.option_key = option_key
@@ -205,19 +207,20 @@ class Pilot(TensorDictModuleBase):
 
     @classmethod
     def for_env(cls, env, options: OptionConfig | None = None, option_key: str = "option") -> "Pilot":
-        """A pilot for a :class:`~sadrl.envs.HighwayEnv` (or an env that wraps one)."""
+        """A pilot for a :class:`~sadrl.envs.HighwayEnv` (or an env that wraps one); compiled if the env is."""
         base = getattr(env, "base_env", env)
         dts = base.bank.dt.unique()
         if dts.numel() != 1:
             raise ValueError(f"Pilot.for_env: the bank mixes time steps {dts.tolist()}; the pilot needs one")
-        return cls(base.bank.num_lanes, float(dts[0]), base.config.vehicle, options, option_key)
+        return cls(base.bank.num_lanes, float(dts[0]), base.config.vehicle, options, option_key,
+                   compile=base.config.compile)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         option = tensordict.get(self.option_key)
         ego = tensordict.get(("observation", "ego"))
         state = self.read_state(tensordict)
-        control, new = pilot_step(option.reshape(-1), ego.reshape(-1, ego.shape[-1]), state, self.num_lanes, self.dt,
-                                  self.vehicle, self.options)
+        control, new = self._step_fn(option.reshape(-1), ego.reshape(-1, ego.shape[-1]), state, self.num_lanes,
+                                     self.dt, self.vehicle, self.options)
         tensordict.set("action", control.reshape(*tensordict.batch_size, 2))
         for k in PILOT_STATE:
             tensordict.set(("next", "pilot", k), new[k].reshape(tensordict.batch_size))

@@ -32,7 +32,7 @@ from sadrl.envs.dynamics import VEHICLE_TYPE_2, VehicleParams
 from sadrl.modules.options import CHANGE_LEFT, CHANGE_RIGHT, KEEP_LANE, LONGITUDINAL, NUM_OPTIONS, OptionConfig
 from sadrl.modules.pilot import PILOT_STATE, Pilot, abort_lane_change, pilot_step
 
-__all__ = ["ShieldConfig", "predicted_contact", "crossing_times", "lane_change_safe", "option_mask", "safest_allowed", "Shield"]
+__all__ = ["ShieldConfig", "first_contact", "crossing_times", "lane_change_safe", "option_mask", "safest_allowed", "Shield"]
 
 _EGO = {name: i for i, name in enumerate(ob.EGO_FEATURES)}
 _SLOT = {name: i for i, name in enumerate(ob.NEIGHBOR_SLOTS)}
@@ -49,7 +49,6 @@ class ShieldConfig:
         min_ttc: shortest time to collision with them (at the current speeds) [s].
         min_lane_change_speed: no lane change starts below this speed [m/s].
         horizon: length of the longitudinal prediction [s].
-        samples: times checked within the horizon.
         enabled: if False the mask allows every option and nothing is replaced (the pilot
             still never starts a change towards a missing lane).
     """
@@ -58,20 +57,36 @@ class ShieldConfig:
     min_ttc: float = 3.0
     min_lane_change_speed: float = 8.0
     horizon: float = 3.0
-    samples: int = 15
     enabled: bool = True
 
     def __post_init__(self):
         for name in ("min_gap", "min_ttc", "horizon"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"ShieldConfig.{name}: must be positive, got {getattr(self, name)}")
-        if self.samples < 1:
-            raise ValueError(f"ShieldConfig.samples: must be at least 1, got {self.samples}")
 
 
-def predicted_contact(gap: Tensor, rel_speed: Tensor, present: Tensor, behind: Tensor, ego_v: Tensor,
-                      accel: Tensor, times: Tensor) -> Tensor:
-    """Whether vehicles at constant speed and the ego driving with ``accel`` meet, over time.
+def _first_root(c0: Tensor, c1: Tensor, c2: Tensor, lo: Tensor, hi: Tensor) -> Tensor:
+    """First ``t`` in ``[lo, hi]`` with ``c0 + c1 t + c2 t^2 <= 0`` (``inf`` if none); all broadcast."""
+    g_lo = c0 + lo * (c1 + c2 * lo)
+    disc = c1 * c1 - 4 * c2 * c0
+    root = disc.clamp_min(0).sqrt()
+    quad = c2.abs() > 1e-9
+    den = torch.where(quad, 2 * c2, 1.0)
+    r1, r2 = (-c1 - root) / den, (-c1 + root) / den
+    lin = torch.where(c1 < 0, -c0 / torch.where(c1 < 0, c1, -1.0), torch.inf)
+    r_lo, r_hi = torch.minimum(r1, r2), torch.maximum(r1, r2)
+    quad_root = torch.where(disc >= 0, torch.where(r_lo > lo, r_lo, torch.where(r_hi > lo, r_hi, torch.inf)), torch.inf)
+    t = torch.where(quad, quad_root, torch.where(lin > lo, lin, torch.inf))
+    t = torch.where(g_lo <= 0, lo, t)
+    return torch.where((t <= hi) & (lo <= hi), t, torch.inf)
+
+
+def first_contact(gap: Tensor, rel_speed: Tensor, present: Tensor, behind: Tensor, ego_v: Tensor, accel: Tensor,
+                  lo: Tensor | float, hi: float) -> Tensor:
+    """First time in ``[lo, hi]`` at which a vehicle at constant speed and the ego meet.
+
+    The ego drives with a constant acceleration until its speed reaches 0 and then stands;
+    the gap is a quadratic in time before the stop and linear after it, so the time is exact.
 
     Args:
         gap: ``(B, M)`` bumper-to-bumper gaps along the road [m].
@@ -79,23 +94,37 @@ def predicted_contact(gap: Tensor, rel_speed: Tensor, present: Tensor, behind: T
         present: ``(B, M)`` bool.
         behind: ``(M,)`` bool, the vehicle is behind the ego (else ahead).
         ego_v: ``(B,)`` ego speed [m/s].
-        accel: ``(A,)`` ego accelerations to predict [m/s^2]; the speed stops at 0.
-        times: ``(K,)`` times checked [s].
+        accel: ``(A,)`` ego accelerations [m/s^2].
+        lo: start of the window [s], a float or ``(B,)``.
+        hi: end of the window [s].
 
     Returns:
-        ``(B, A, M, K)`` bool: the gap is closed at that time.
+        ``(B, A, M)`` time of first contact [s], ``inf`` where none in the window.
     """
-    v0 = ego_v[:, None, None]  # (B, 1, 1)
-    a = accel[None, :, None]  # (1, A, 1)
-    t = times[None, None, :]  # (1, 1, K)
-    # Ego travel beyond constant speed, with the speed stopping at 0: (B, A, K).
-    stop = torch.where(a < 0, v0 / (-a).clamp_min(1e-6), torch.inf)
-    tt = torch.minimum(t, stop)
-    extra = v0 * tt + 0.5 * a * tt * tt - v0 * t
-    # Gap over time, (B, A, M, K): ahead it shrinks with the ego's extra travel, behind it grows.
-    sign = torch.where(behind, -1.0, 1.0)[None, None, :, None]
-    g = gap[:, None, :, None] + sign * (rel_speed[:, None, :, None] * t[..., None, :] - extra[:, :, None, :])
-    return (g <= 0) & present[:, None, :, None]
+    lo = torch.as_tensor(lo, dtype=gap.dtype, device=gap.device)
+    return _first_contact_t(gap.t(), rel_speed.t(), present.t(), behind, ego_v, accel, lo, hi).permute(2, 0, 1)
+
+
+def _first_contact_t(gap: Tensor, rel: Tensor, present: Tensor, behind: Tensor, v0: Tensor, accel: Tensor,
+                     lo: Tensor, hi: float) -> Tensor:
+    """:func:`first_contact` with the batch last: ``(M, B)`` in, ``(A, M, B)`` out.
+
+    The batch as the innermost dim keeps every broadcast on the outer dims, which compiled
+    CPU code vectorizes.
+    """
+    a = accel[:, None, None]  # (A, 1, 1)
+    sign = torch.where(behind, -1.0, 1.0).to(gap.dtype)[None, :, None]  # (1, M, 1)
+    g0, r = gap[None], rel[None]  # (1, M, B)
+    lo = lo.reshape(1, 1, -1) if lo.ndim else lo
+    # Gap(t) = g0 + sign * (r t - a t^2 / 2) until the ego stops at t_s ...
+    stop = torch.where(a < 0, v0 / (-a).clamp_min(1e-6), torch.inf)  # (A, 1, B)
+    first = _first_root(g0, sign * r, -0.5 * sign * a, lo, stop.clamp_max(hi))
+    # ... then g0 + sign * ((r + v0) t - v0 t_s / 2): the other vehicle moves on alone.
+    after = _first_root(g0 - sign * 0.5 * v0 * stop.clamp_max(1e6), sign * (r + v0), torch.zeros_like(g0),
+                        torch.maximum(stop, lo), torch.full_like(stop, hi))
+    after = torch.where(torch.isfinite(stop), after, torch.inf)
+    t = torch.where(torch.isfinite(first), first, after)
+    return torch.where(present[None], t, torch.inf)
 
 
 def crossing_times(lane_width: Tensor, ego_width: float, duration: float) -> tuple[Tensor, Tensor]:
@@ -109,13 +138,18 @@ def crossing_times(lane_width: Tensor, ego_width: float, duration: float) -> tup
     Returns:
         ``(enter, leave)`` ``(B,)`` [s] after the change's start.
     """
-    tau = torch.linspace(0.0, 1.0, 201, device=lane_width.device, dtype=lane_width.dtype)
-    p = tau ** 3 * (10 - 15 * tau + 6 * tau * tau)
     w = lane_width.clamp_min(ego_width + 0.1)
-    enter = (0.5 * (w - ego_width) / w).contiguous()
-    leave = (0.5 * (w + ego_width) / w).contiguous()
-    at = lambda f: tau[torch.searchsorted(p, f).clamp_max(len(tau) - 1)] * duration  # noqa: E731
-    return at(enter), at(leave)
+
+    def at(f: Tensor) -> Tensor:  # invert the smooth step by Newton's method (it is monotonic)
+        tau = f
+        for _ in range(6):
+            t2 = tau * tau
+            p = t2 * tau * (10 - 15 * tau + 6 * t2)
+            dp = (30 * t2 * (1 - tau) * (1 - tau)).clamp_min(1e-3)
+            tau = (tau - (p - f) / dp).clamp(0.0, 1.0)
+        return tau * duration
+
+    return at(0.5 * (w - ego_width) / w), at(0.5 * (w + ego_width) / w)
 
 
 def lane_change_safe(gap: Tensor, rel_speed: Tensor, present: Tensor, cfg: ShieldConfig) -> Tensor:
@@ -131,8 +165,8 @@ def lane_change_safe(gap: Tensor, rel_speed: Tensor, present: Tensor, cfg: Shiel
     """
     closing = torch.stack((-rel_speed[:, 0], rel_speed[:, 1]), dim=-1)  # > 0: the gap shrinks
     ttc = torch.where(closing > 0, gap / closing.clamp_min(1e-6), torch.inf)
-    ok = (gap >= cfg.min_gap) & (ttc >= cfg.min_ttc)
-    return (ok | ~present).all(-1)
+    ok = ((gap >= cfg.min_gap) & (ttc >= cfg.min_ttc)) | ~present
+    return ok[:, 0] & ok[:, 1]
 
 
 def _neighbors(neighbors: Tensor, sensor_range: float) -> tuple[Tensor, Tensor, Tensor]:
@@ -143,7 +177,7 @@ def _neighbors(neighbors: Tensor, sensor_range: float) -> tuple[Tensor, Tensor, 
 
 def option_mask(ego: Tensor, neighbors: Tensor, state: dict[str, Tensor], num_lanes: int, sensor_range: float,
                 cfg: ShieldConfig = ShieldConfig(), options: OptionConfig = OptionConfig(),
-                ego_width: float = VEHICLE_TYPE_2.width) -> dict[str, Tensor]:
+                ego_width: float = VEHICLE_TYPE_2.width, core=None) -> dict[str, Tensor]:
     """The shield's view of every option for each sub-env.
 
     Each option's prediction looks at the vehicles of the lanes the ego occupies while it
@@ -159,29 +193,43 @@ def option_mask(ego: Tensor, neighbors: Tensor, state: dict[str, Tensor], num_la
         cfg: the thresholds.
         options: what the options mean.
         ego_width: [m].
+        core: the numerical core to run (:func:`_option_mask_core`, or a compiled copy).
 
     Returns:
         ``mask`` ``(B, 12)`` bool (at least one option allowed), ``collision_time`` ``(B, 12)``
         predicted first contact [s] (``inf``: none within the horizon), ``abort`` ``(B,)``
         bool: running lane changes to abort.
     """
-    B, dev, dt_ = ego.shape[0], ego.device, ego.dtype
-    v = ego[:, _EGO["speed"]] * ob.SPEED_SCALE
-    lane = (ego[:, _EGO["lane_index"]] * max(num_lanes - 1, 1)).round().long()
-    gap, rel, present = _neighbors(neighbors, sensor_range)
-    times = torch.linspace(cfg.horizon / cfg.samples, cfg.horizon, cfg.samples, device=dev, dtype=dt_)
+    core = core or _option_mask_core
+    mask, collision_time, abort = core(ego, neighbors, state["direction"].to(ego.dtype), state["target"].to(ego.dtype),
+                                       state["elapsed"].to(ego.dtype), num_lanes, sensor_range, cfg, options, ego_width)
+    return dict(mask=mask > 0.5, collision_time=collision_time, abort=abort > 0.5)
+
+
+def _option_mask_core(ego: Tensor, neighbors: Tensor, direction: Tensor, target: Tensor, elapsed: Tensor,
+                      num_lanes: int, sensor_range: float, cfg: ShieldConfig, options: OptionConfig,
+                      ego_width: float) -> tuple[Tensor, Tensor, Tensor]:
+    """:func:`option_mask` with float inputs and outputs (1.0 = True), computed with the batch last.
+
+    Compiled CPU code is fast with float outputs and with the batch as the innermost dim.
+    """
+    dev, dt_ = ego.device, ego.dtype
+    n_lon = len(LONGITUDINAL)
+    e = ego.t()  # (F, B)
+    nb = neighbors.permute(2, 1, 0)  # (4, 6, B)
+    v = e[_EGO["speed"]] * ob.SPEED_SCALE
+    lane = (e[_EGO["lane_index"]] * max(num_lanes - 1, 1)).round()
+    gap, rel = nb[_NB["gap"]] * sensor_range, nb[_NB["relative_speed"]] * ob.SPEED_SCALE  # (6, B)
+    present = nb[_NB["present"]] > 0.5
     accel = torch.tensor(options.accelerations, device=dev, dtype=dt_)
     behind = torch.tensor([name.endswith("follower") for name in ob.NEIGHBOR_SLOTS], device=dev)
-    contact = predicted_contact(gap, rel, present, behind, v, accel, times)  # (B, 4, 6, K)
-    # Lateral admissibility.
+    # Lateral admissibility: room in the lane beside (lead and follower, in slot order).
     side_ok = {}
-    for side, lat, exists in (("left", CHANGE_LEFT, "lane_left_exists"), ("right", CHANGE_RIGHT, "lane_right_exists")):
-        slots = [_SLOT[f"{side}_lead"], _SLOT[f"{side}_follower"]]
-        room = lane_change_safe(gap[:, slots], rel[:, slots], present[:, slots], cfg)
-        side_ok[lat] = room & (ego[:, _EGO[exists]] > 0.5)
-    direction, elapsed = state["direction"], state["elapsed"]
+    for k, lat, exists in ((0, CHANGE_LEFT, "lane_left_exists"), (4, CHANGE_RIGHT, "lane_right_exists")):
+        room = lane_change_safe(gap[k:k + 2].t(), rel[k:k + 2].t(), present[k:k + 2].t(), cfg)
+        side_ok[lat] = room & (e[_EGO[exists]] > 0.5)
     active = direction != 0
-    crossed = active & (lane == state["target"])
+    crossed = active & (lane == target)
     # A running change towards an unsafe lane that the ego has not entered yet is aborted.
     toward = torch.where(direction > 0, side_ok[CHANGE_LEFT], side_ok[CHANGE_RIGHT])
     abort = active & ~crossed & ~toward
@@ -190,38 +238,41 @@ def option_mask(ego: Tensor, neighbors: Tensor, state: dict[str, Tensor], num_la
     crossed = crossed | abort
     idle = ~active
     fast = v >= cfg.min_lane_change_speed
-    lat_ok = torch.stack((idle, (idle & fast & side_ok[CHANGE_LEFT]) | (direction > 0),
-                          (idle & fast & side_ok[CHANGE_RIGHT]) | (direction < 0)), dim=-1)  # (B, 3)
-    # Which slots each lateral part watches, and when: (B, 3, 6, K).
-    enter, leave = crossing_times(ego[:, _EGO["lane_width"]] * ob.LATERAL_SCALE, ego_width,
-                                  options.lane_change_duration)
-    t = times[None, :]
-    all_t = torch.ones(B, len(times), dtype=torch.bool, device=dev)
-    none_t = ~all_t
-    until_left = t <= (leave - elapsed)[:, None]
-    from_entered = t >= (enter - elapsed)[:, None]
-    own_running = torch.where(crossed[:, None], all_t, until_left)
-    run_left = (direction > 0) ^ crossed  # the running change's other lane is on the left
-    toward_w = torch.where(crossed[:, None], until_left, from_entered)
-
-    def windows(own: Tensor, left: Tensor, right: Tensor) -> Tensor:  # each (B, K) -> (B, 6, K)
-        per = {"lead": own, "follower": own, "left_lead": left, "left_follower": left, "right_lead": right,
-               "right_follower": right}
-        return torch.stack([per[name] for name in ob.NEIGHBOR_SLOTS], dim=1)
-
-    running = windows(own_running, torch.where(run_left[:, None], toward_w, none_t),
-                      torch.where(run_left[:, None], none_t, toward_w))
-    fresh_until, fresh_from = t <= leave[:, None], t >= enter[:, None]
-    idle_w = torch.stack((windows(all_t, none_t, none_t), windows(fresh_until, fresh_from, none_t),
-                          windows(fresh_until, none_t, fresh_from)), dim=1)  # (B, 3, 6, K)
-    watch = torch.where(active[:, None, None, None], running[:, None], idle_w)
-    hit = contact[:, None] & watch[:, :, None]  # (B, 3, 4, 6, K)
-    first = torch.where(hit, times, torch.inf).amin(-1).amin(-1)  # (B, 3, 4)
-    collision_time = first.reshape(B, NUM_OPTIONS)
-    lat_mask = lat_ok[:, :, None].expand(B, 3, len(LONGITUDINAL)).reshape(B, NUM_OPTIONS)
-    best = torch.where(lat_mask, collision_time, -torch.inf).amax(-1, keepdim=True)
+    lat_ok = (idle, (idle & fast & side_ok[CHANGE_LEFT]) | (direction > 0),
+              (idle & fast & side_ok[CHANGE_RIGHT]) | (direction < 0))
+    # When each option meets each vehicle it watches. First contacts over the whole horizon
+    # give those within "until u" windows; "from l" windows (the target lane, from when the
+    # body enters it) need a second pass.
+    enter, leave = crossing_times(e[_EGO["lane_width"]] * ob.LATERAL_SCALE, ego_width, options.lane_change_duration)
+    until_t = torch.where(active, leave - elapsed, leave)
+    from_t = torch.where(active, enter - elapsed, enter).clamp_min(0.0)
+    first_all = _first_contact_t(gap, rel, present, behind, v, accel, torch.zeros((), dtype=dt_, device=dev),
+                                 cfg.horizon)  # (4, 6, B)
+    first_from = _first_contact_t(gap, rel, present, behind, v, accel, from_t, cfg.horizon)
+    first_until = torch.where(first_all <= until_t, first_all, torch.inf)
+    # Slots in NEIGHBOR_SLOTS order: left lead, left follower, lead, follower, right lead, right follower.
+    pair = lambda f, k: torch.minimum(f[:, 2 * k], f[:, 2 * k + 1])  # noqa: E731  (4, 6, B) -> (4, B) of lane k
+    own_all, own_until = pair(first_all, 1), pair(first_until, 1)
+    left_from, right_from = pair(first_from, 0), pair(first_from, 2)
+    left_until, right_until = pair(first_until, 0), pair(first_until, 2)
+    # Idle: keep lane watches the own lane; a change the own lane until the body has left it
+    # and the target lane from when it enters. Running: before crossing like a fresh change
+    # (shifted by the time elapsed); after it, the own (target) lane, and the lane it came
+    # from until the body has left it.
+    run_left = (direction > 0) ^ crossed
+    before = torch.minimum(own_until, torch.where(run_left, left_from, right_from))
+    after = torch.minimum(own_all, torch.where(run_left, left_until, right_until))
+    running = torch.where(crossed, after, before)  # (4, B)
+    idle_times = (own_all, torch.minimum(own_until, left_from), torch.minimum(own_until, right_from))
+    rows = [torch.where(active, running, t_lat) for t_lat in idle_times]  # 3 x (4, B)
+    collision_time = torch.cat(rows, dim=0)  # (12, B), option order
+    lat_mask = torch.cat([ok.expand(n_lon, -1) for ok in lat_ok], dim=0)
+    masked = torch.where(lat_mask, collision_time, -torch.inf)
+    best = masked[0]
+    for k in range(1, NUM_OPTIONS):  # a max over 12 rows; small reductions compile slowly on CPU
+        best = torch.maximum(best, masked[k])
     mask = lat_mask & (collision_time >= best)
-    return dict(mask=mask, collision_time=collision_time, abort=abort)
+    return mask.to(dt_).t(), collision_time.t(), abort.to(dt_)
 
 
 def safest_allowed(option: Tensor, mask: Tensor) -> Tensor:
@@ -258,21 +309,23 @@ class Shield(Transform):
         sensor_range: the environment's sensor range [m].
         config: thresholds; ``ShieldConfig(enabled=False)`` switches the shield off.
         option_key: where the policy writes its option.
+        compile: run the mask's numerical core through ``torch.compile``.
     """
 
     def __init__(self, pilot: Pilot, sensor_range: float, config: ShieldConfig | None = None,
-                 option_key: str = "option"):
+                 option_key: str = "option", compile: bool = False):
         super().__init__(in_keys=[], out_keys=["action_mask", "shield_intervened", "executed_option",
                                                "shield_interventions"])
         self.pilot, self.sensor_range = pilot, float(sensor_range)
         self.config = config or ShieldConfig()
         self.option_key = option_key
+        self._core = torch.compile(_option_mask_core, dynamic=False) if compile else _option_mask_core
 
     @classmethod
     def for_env(cls, env, pilot: Pilot, config: ShieldConfig | None = None, option_key: str = "option") -> "Shield":
-        """A shield for a :class:`~sadrl.envs.HighwayEnv` (or an env that wraps one)."""
+        """A shield for a :class:`~sadrl.envs.HighwayEnv` (or an env that wraps one); compiled if the env is."""
         base = getattr(env, "base_env", env)
-        return cls(pilot, base.config.sensor_range, config, option_key)
+        return cls(pilot, base.config.sensor_range, config, option_key, compile=base.config.compile)
 
     # ----------------------------------------------------------- mask
     def _state(self, td: TensorDictBase) -> dict[str, Tensor]:
@@ -288,7 +341,7 @@ class Shield(Transform):
             td.set("action_mask", torch.ones(*ego.shape[:-1], NUM_OPTIONS, dtype=torch.bool, device=ego.device))
             return td
         view = option_mask(ego, nb, state, self.pilot.num_lanes, self.sensor_range, self.config, self.pilot.options,
-                           self.pilot.vehicle.width)
+                           self.pilot.vehicle.width, core=self._core)
         if view["abort"].any():
             new = abort_lane_change(ego, state, self.pilot.num_lanes, view["abort"])
             for k in PILOT_STATE:
@@ -326,8 +379,13 @@ class Shield(Transform):
         if mask is None or not self.config.enabled:
             executed, intervened = option, torch.zeros_like(option, dtype=torch.bool)
         else:
-            executed = safest_allowed(option, mask)
-            intervened = executed != option
+            inside = (option >= 0) & (option < NUM_OPTIONS)
+            allowed = mask.gather(-1, option.clamp(0, NUM_OPTIONS - 1)[..., None])[..., 0] & inside
+            if bool(allowed.all()):  # the usual case with a masked policy: nothing to replace
+                executed, intervened = option, torch.zeros_like(allowed)
+            else:
+                executed = safest_allowed(option, mask)
+                intervened = executed != option
         piloted = ("next", "pilot", "direction") in tensordict.keys(True)
         if not piloted:
             # The policy did not run the pilot (e.g. random options from the action spec):
