@@ -43,7 +43,7 @@ def bench_env_table() -> str:
 def default_set_table() -> str:
     f = ROOT / "results" / "default-set" / "manifest.json"
     if not f.exists():
-        return "_No manifest yet: copy `$SADRL_DATA/default-v1/manifest.json` to `results/default-set/`._"
+        return "_No manifest yet: copy `$SADRL_DATA/default-v2/manifest.json` to `results/default-set/`._"
     m = json.loads(f.read_text())
     lines = ["| split | kind | scenarios | drafts | infeasible | easy | unsolvable | < 6.5 s | maintain goal share |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
@@ -57,7 +57,44 @@ def default_set_table() -> str:
     return "\n".join(lines)
 
 
-TABLES = {"bench-env": bench_env_table, "default-set": default_set_table}
+def bench_stack_table() -> str:
+    files = sorted((ROOT / "results" / "bench").glob("stack-*.json"))
+    if not files:
+        return "_No results yet: run `sadrl bench stack --json results/bench/stack-cpu.json`._"
+    lines = ["| file | device | threads | compiled | policy | B | env-steps/s | ms/step |",
+             "|---|---|---|---|---|---:|---:|---:|"]
+    cmds = []
+    for f in files:
+        data = json.loads(f.read_text())
+        m = data["machine"]
+        cmds.append(m["command"])
+        for row in data["rows"]:
+            lines.append(f"| `{f.name}` | {m['device']} | {m['threads']} | {'yes' if data['compile'] else 'no'} "
+                         f"| {row['policy']} | {row['B']:,} | {row['env_steps_per_s']:,.0f} | {row['ms_per_step']:.3f} |")
+    lines.append("")
+    lines.append("Commands: " + "; ".join(f"`{c}`" for c in sorted(set(cmds))) + ".")
+    return "\n".join(lines)
+
+
+def baselines_table() -> str:
+    f = ROOT / "results" / "baselines" / "default-test.json"
+    if not f.exists():
+        return "_No results yet: run `python scripts/baselines.py`._"
+    data = json.loads(f.read_text())
+    reasons = list(data["rows"][0]["shares"])
+    lines = ["| kind | policy | episodes | " + " | ".join(reasons) + " | interventions / episode |",
+             "|---|---|---:|" + "---:|" * len(reasons) + "---:|"]
+    for row in data["rows"]:
+        shares = " | ".join(f"{100 * row['shares'][r]:.0f} %" for r in reasons)
+        lines.append(f"| {row['kind']} | {row['policy']} | {row['episodes']} | {shares} "
+                     f"| {row['interventions_per_episode']:.1f} |")
+    lines.append("")
+    lines.append(f"Set `{data['set']}`, split `{data['split']}`; command `{data['machine']['command']}`.")
+    return "\n".join(lines)
+
+
+TABLES = {"bench-env": bench_env_table, "default-set": default_set_table, "bench-stack": bench_stack_table,
+          "baselines": baselines_table}
 
 
 def main() -> int:

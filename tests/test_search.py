@@ -1,29 +1,12 @@
-"""The solvability search: its controller changes lanes cleanly; it finds what solves a scenario."""
+"""The solvability search: option sequences through pilot and shield find what solves a scenario."""
 
-import pytest
-import torch
+import math
 
-from sadrl.envs.builders import follow_lane, make_bank
-from sadrl.envs.highway import HighwayEnv
-from sadrl.scenarios.search import PLANS, Plan, _controls, search
+from sadrl.envs.builders import Scenario, arc_road, follow_lane, make_bank
+from sadrl.modules.options import LONGITUDINAL
+from sadrl.scenarios.search import PLANS, STARTS, Plan, search
 
 from .scenarios import LANE, free_road_goal, stopped_car_ahead
-
-
-def test_the_controller_ends_a_lane_change_in_the_target_lane_centre():
-    env = HighwayEnv(make_bank([free_road_goal(goal=(2000.0, 2100.0), horizon=150)]).validate())
-    td = env.reset()
-    vp = env.config.vehicle
-    target = torch.tensor([LANE * 2])  # from the middle lane (y = 3.5) to the left one (y = 7.0)
-    for _ in range(100):  # 10 s
-        td["action"] = _controls(td["state", "ego"], target, torch.zeros(1), torch.zeros(1), vp.wheelbase)
-        assert td["action"].abs().max() <= 0.4 + 1e-6
-        td = env.step(td)
-        assert not td["next", "done"].any()
-        td = td["next"].exclude("reward", "done", "terminated", "truncated")
-    x, y, delta, v, psi = td["state", "ego"][0].tolist()
-    cy = y + vp.b * torch.sin(torch.tensor(psi)).item()
-    assert cy == pytest.approx(7.0, abs=0.1) and abs(psi) < 0.0175 and v == pytest.approx(20.0)
 
 
 def test_search_finds_the_lane_change_around_a_stopped_car():
@@ -47,6 +30,19 @@ def test_a_blocked_road_is_unsolvable():
     assert res.solvable.tolist() == [False] and res.plan.tolist() == [-1]
 
 
-def test_plans_cover_both_sides_all_starts_and_accelerations():
-    assert Plan(0, 0.0, 0.0) in PLANS and Plan(-1, 0.0, 0.0) in PLANS and Plan(1, 3.0, -7.0) in PLANS
-    assert len(set(PLANS)) == len(PLANS)
+def test_search_changes_lanes_on_a_curved_road():
+    # A stopped car in the middle lane of a left-hand curve: only a lane change gets past.
+    radius, angle = 400.0, 1.0
+    lanes, widths = arc_road(3, radius, angle, LANE)
+    r, phi = radius - LANE, 30.0 / (radius - LANE)
+    sc = Scenario(lanes=lanes, widths=widths, ego=(r * math.sin(phi), -r * math.cos(phi), phi, 20.0), horizon=300,
+                  goal_s=(0.8 * radius * angle, 0.9 * radius * angle), ref_lane=2)
+    sc.tracks = [follow_lane(sc.lanes[1], 120.0, 0.0, sc.horizon + 1, sc.dt)]
+    res = search(make_bank([sc]).validate())
+    assert res.solvable.tolist() == [True] and res.solvable_in_lane.tolist() == [False]
+
+
+def test_plans_cover_both_sides_all_starts_and_longitudinal_parts():
+    assert len(PLANS) == len(LONGITUDINAL) * (1 + 2 * len(STARTS)) and len(set(PLANS)) == len(PLANS)
+    assert Plan(0, 0.0, "maintain") in PLANS and Plan(-1, 0.0, "accelerate") in PLANS
+    assert Plan(1, 3.0, "hard_brake") in PLANS

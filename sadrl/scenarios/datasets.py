@@ -36,7 +36,7 @@ from sadrl.scenarios.from_commonroad import (
     commonroad_from_scenario, extract_ego_scenarios, scenario_from_commonroad, split_by_recording,
 )
 from sadrl.scenarios.naturalistic import generate_naturalistic
-from sadrl.scenarios.search import search
+from sadrl.scenarios.search import PLANS, search
 from sadrl.scenarios.synthetic import TYPES, SyntheticConfig, generate
 from sadrl.scenarios.verify import feasibility_problems, maintain_outcomes
 
@@ -186,6 +186,8 @@ def build_synthetic_set(out: str | os.PathLike, sizes: dict[str, tuple[int, int]
     with _Staging(Path(out), overwrite) as stage:
         ranges = {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(config).items()}
         manifest = {"kind": "synthetic", "seed": seed, "exclude_easy": exclude_easy, "min_reaction_s": MIN_REACTION,
+                    "solvability": f"{len(PLANS)} option sequences through the pilot and the shield "
+                                   "(sadrl.scenarios.search.PLANS)",
                     "config": ranges, "splits": {}}
         for s_i, split in enumerate(SPLITS):
             manifest["splits"][split] = {}
@@ -267,9 +269,9 @@ def load_set(folder: str | os.PathLike, split: str = "train", kinds: list[str] |
 
 
 def default_set_dir() -> Path:
-    """Where the embedded default set lives: ``$SADRL_DATA/default-v1`` or ``~/.cache/sadrl/default-v1``."""
+    """Where the embedded default set lives: ``$SADRL_DATA/default-v2`` or ``~/.cache/sadrl/default-v2``."""
     base = Path(os.environ.get("SADRL_DATA", Path.home() / ".cache" / "sadrl"))
-    return base / "default-v1"
+    return base / "default-v2"
 
 
 def ensure_default_set(stream=sys.stderr) -> Path:

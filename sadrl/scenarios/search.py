@@ -1,11 +1,10 @@
-"""Solvability: a batched search over simple plans, all scenarios and plans stepped as one batch.
+"""Solvability: a batched search over option sequences, executed by the pilot under the shield.
 
-A plan is a target lane (stay, one to the left, one to the right), the time the lane change
-starts, and a constant acceleration. A small tracking controller turns a plan into the
-simulator's controls: the target lateral position is reached through a desired heading, a
-desired steering angle and a bounded steering rate. It assumes straight lanes along the ego's
-initial heading, as the synthetic generators build them; the hierarchy issue replaces it by
-option sequences through the pilot and the shield, which also handle curved roads.
+A plan is a lateral part (keep the lane, change left, change right), the time the lane change
+is requested, and a longitudinal part held throughout. Each step the plan's option goes
+through the shield (which replaces an unsafe one by the safest allowed option) and the pilot
+(which turns it into the control), exactly as a learned policy's would; every scenario-plan
+pair runs in one batch. Curved roads work like straight ones.
 """
 
 from __future__ import annotations
@@ -18,26 +17,32 @@ from torch import Tensor
 from torchrl.envs.utils import step_mdp
 
 from sadrl.envs.bank import ScenarioBank
-from sadrl.envs.highway import HighwayEnv
 from sadrl.envs.metrics import Termination
+from sadrl.modules.hierarchy import make_env
+from sadrl.modules.options import CHANGE_LEFT, CHANGE_RIGHT, KEEP_LANE, LONGITUDINAL, OptionConfig, option_index
+from sadrl.modules.shield import ShieldConfig
 
 __all__ = ["Plan", "PLANS", "SearchResult", "search"]
 
 
 @dataclass(frozen=True)
 class Plan:
-    """Change ``lane`` lanes (negative: to the left) from ``start`` seconds on, accelerating at ``accel``."""
+    """Request a change of ``lane`` lanes (-1 left, +1 right, 0 none) from ``start`` seconds on,
+    holding the longitudinal part ``longitudinal`` (a name of :data:`~sadrl.modules.options.LONGITUDINAL`)."""
 
     lane: int
     start: float
-    accel: float
+    longitudinal: str
+
+    def option(self, changing: bool) -> int:
+        lat = KEEP_LANE if not changing else (CHANGE_LEFT if self.lane < 0 else CHANGE_RIGHT)
+        return option_index(lat, self.longitudinal)
 
 
-ACCELS = (1.0, 0.0, -3.0, -7.0)  # [m/s^2]
 STARTS = (0.0, 1.5, 3.0)  # [s]
-#: The plans tried: keep the lane at each acceleration; change left or right at each start and acceleration.
-PLANS = tuple([Plan(0, 0.0, a) for a in ACCELS]
-              + [Plan(side, t, a) for side, t, a in itertools.product((-1, 1), STARTS, ACCELS)])
+#: The plans tried: keep the lane with each longitudinal part; change left or right at each start with each.
+PLANS = tuple([Plan(0, 0.0, lon) for lon in LONGITUDINAL]
+              + [Plan(side, t, lon) for side, t, lon in itertools.product((-1, 1), STARTS, LONGITUDINAL)])
 
 
 @dataclass
@@ -55,83 +60,54 @@ class SearchResult:
     plan: Tensor
 
 
-def _controls(state: Tensor, target_y: Tensor, accel: Tensor, heading0: Tensor, wheelbase: float) -> Tensor:
-    """Steering rate and acceleration that track ``target_y`` across a road along ``heading0``.
-
-    Lateral error -> desired heading (lateral speed about 0.8 m/s per metre of error), heading
-    error -> desired curvature (gain 2 1/s), steering-angle error -> steering rate (gain 5 1/s,
-    clipped to the vehicle's 0.4 rad/s).
-    """
-    x, y, delta, v, psi = state.unbind(-1)
-    c, s = torch.cos(heading0), torch.sin(heading0)
-    lateral = -s * x + c * y  # position across the road
-    v_safe = v.clamp_min(1.0)
-    heading_ref = torch.atan(-0.8 * (lateral - target_y) / v_safe).clamp(-0.15, 0.15)
-    curvature = 2.0 * (heading_ref - (psi - heading0)) / v_safe
-    steer_rate = (5.0 * (torch.atan(wheelbase * curvature) - delta)).clamp(-0.4, 0.4)
-    return torch.stack((steer_rate, accel), dim=-1)
-
-
-def search(bank: ScenarioBank, plans: tuple[Plan, ...] = PLANS, chunk: int = 4096) -> SearchResult:
+def search(bank: ScenarioBank, plans: tuple[Plan, ...] = PLANS, chunk: int = 4096,
+           options: OptionConfig | None = None, shield: ShieldConfig | None = None) -> SearchResult:
     """Try the plans in every scenario; scenario-plan pairs run together in batches of ``chunk``.
 
-    First every plan that keeps the lane and the immediate lane changes at constant speed or
-    +1 m/s^2; the other plans only for the scenarios those did not solve. A plan towards a lane
-    that does not exist counts as failed.
+    First every plan that keeps the lane and the immediate lane changes that do not brake;
+    the other plans only for the scenarios those did not solve.
     """
     S, P = bank.batch_size[0], len(plans)
     success = torch.zeros(S, P, dtype=torch.bool)
-    first = [i for i, p in enumerate(plans) if p.lane == 0 or (p.start == 0.0 and p.accel >= 0.0)]
+    braking = ("brake", "hard_brake")
+    first = [i for i, p in enumerate(plans) if p.lane == 0 or (p.start == 0.0 and p.longitudinal not in braking)]
     rest = [i for i in range(P) if i not in first]
-    _run(bank, plans, torch.cartesian_prod(torch.arange(S), torch.tensor(first)), success, chunk)
+    _run(bank, plans, torch.cartesian_prod(torch.arange(S), torch.tensor(first)), success, chunk, options, shield)
     open_ = (~success.any(1)).nonzero()[:, 0]
     if len(open_) and rest:
-        _run(bank, plans, torch.cartesian_prod(open_, torch.tensor(rest)), success, chunk)
+        _run(bank, plans, torch.cartesian_prod(open_, torch.tensor(rest)), success, chunk, options, shield)
     in_lane = torch.tensor([p.lane == 0 for p in plans])
     found = torch.where(success.any(1), success.float().argmax(1), torch.full((S,), -1))
     return SearchResult(solvable=success.any(1), solvable_in_lane=(success & in_lane).any(1), plan=found)
 
 
-def _run(bank: ScenarioBank, plans: tuple[Plan, ...], pairs: Tensor, success: Tensor, chunk: int) -> None:
+@torch.no_grad()
+def _run(bank: ScenarioBank, plans: tuple[Plan, ...], pairs: Tensor, success: Tensor, chunk: int,
+         options: OptionConfig | None, shield: ShieldConfig | None) -> None:
     """Step scenario-plan ``pairs`` ``(K, 2)`` to their ends; mark the pairs that reach the goal."""
-    lane_y_all = _lane_offsets(bank)
     for start in range(0, len(pairs), chunk):
         part = pairs[start : start + chunk]
         scen, plan_idx = part[:, 0], part[:, 1]
-        env = HighwayEnv(bank, batch_size=len(part))
-        env.fix_scenarios(scen)
+        env, pilot = make_env(bank, batch_size=len(part), options=options, shield=shield)
+        env.base_env.fix_scenarios(scen)
         td = env.reset()
-        vp = env.config.vehicle
-        ego0 = td["state", "ego"].clone()
-        heading0 = ego0[:, 4]
-        lane0 = (td["observation", "ego"][:, 3] * max(bank.num_lanes - 1, 1)).round().long()
-        side = torch.tensor([plans[i].lane for i in plan_idx.tolist()])
-        t_change = torch.tensor([plans[i].start for i in plan_idx.tolist()])
-        accel = torch.tensor([plans[i].accel for i in plan_idx.tolist()])
-        target = (lane0 + side).clamp(0, bank.num_lanes - 1)
-        exists = (lane0 + side >= 0) & (lane0 + side < bank.num_lanes)
-        y_now = lane_y_all[scen, lane0]
-        y_target = lane_y_all[scen, target]
-        done = ~exists
-        steps = int(bank.horizon[scen].max()) + 1
-        dt = float(bank.dt[0])
-        for k in range(steps):
-            target_y = torch.where(k * dt >= t_change, y_target, y_now)
-            td["action"] = _controls(td["state", "ego"], target_y, accel, heading0, vp.wheelbase)
-            td = env.step(td)
+        chosen = [plans[i] for i in plan_idx.tolist()]
+        keep = torch.tensor([p.option(False) for p in chosen])
+        change = torch.tensor([p.option(p.lane != 0) for p in chosen])
+        t_change = torch.tensor([p.start for p in chosen])
+        started = torch.tensor([p.lane == 0 for p in chosen])  # plans without a change have nothing to start
+        done = torch.zeros(len(part), dtype=torch.bool)
+        dt = pilot.dt
+        for k in range(int(bank.horizon[scen].max()) + 1):
+            # Request the change from its start time until the pilot has begun it.
+            td["option"] = torch.where(~started & (k * dt >= t_change - 1e-6), change, keep)
+            td = env.step(pilot(td))
             nxt = td["next"]
+            started |= nxt["pilot", "direction"] != 0
             ended = nxt["done"][:, 0] & ~done
             reached = ended & (nxt["termination"] == int(Termination.GOAL_REACHED))
             success[scen[reached], plan_idx[reached]] = True
             done |= nxt["done"][:, 0]
             if done.all():
                 break
-            td = step_mdp(td)
-
-
-def _lane_offsets(bank: ScenarioBank) -> Tensor:
-    """Lateral position of each lane's centre across the road at its start, ``(S, L)``."""
-    heading = bank.ego_yaw
-    c, s = torch.cos(heading), torch.sin(heading)
-    first = bank.lane_xy[:, :, 0, :]  # (S, L, 2)
-    return -s[:, None] * first[..., 0] + c[:, None] * first[..., 1]
+            td = step_mdp(td, keep_other=True)
