@@ -99,3 +99,18 @@ def test_feasibility_names_the_problems():
     assert "vehicle 2: |acceleration| above 12.0 m/s^2" in problems
     assert "vehicle 3: |yaw rate| above 1.0 rad/s" in problems
     assert "the ego's start overlaps vehicle 4" in problems
+
+
+def test_an_ego_starting_inside_an_unavoidable_collision_is_flagged():
+    from sadrl.envs.builders import follow_lane
+    from sadrl.scenarios.verify import unavoidable_at_start
+
+    from .scenarios import stopped_car_ahead
+
+    close = stopped_car_ahead(gap=8.0, speed=30.0)  # 3.5 m of gap at 30 m/s: contact in 0.12 s whatever the ego does
+    for lane in (0, 2):
+        close.tracks.append(follow_lane(close.lanes[lane], 50.0, 30.0, close.horizon + 1, close.dt))
+    far = stopped_car_ahead(gap=80.0, speed=30.0)  # hard braking stops in 56 m
+    later = stopped_car_ahead(gap=30.0, speed=15.0)  # maintain meets it after 1.7 s: not unavoidable now
+    flagged = unavoidable_at_start(make_bank([close, far, later]).validate())
+    assert flagged.tolist() == [True, False, False]

@@ -38,7 +38,7 @@ from sadrl.scenarios.from_commonroad import (
 from sadrl.scenarios.naturalistic import generate_naturalistic
 from sadrl.scenarios.search import PLANS, search
 from sadrl.scenarios.synthetic import TYPES, SyntheticConfig, generate
-from sadrl.scenarios.verify import feasibility_problems, maintain_outcomes
+from sadrl.scenarios.verify import feasibility_problems, maintain_outcomes, unavoidable_at_start
 
 __all__ = ["PAPER_SIZES", "DEFAULT_SIZES", "build_synthetic_set", "build_real_road_set", "load_set",
            "default_set_dir", "ensure_default_set"]
@@ -116,7 +116,7 @@ def _select(kind: str, n: int, gen: torch.Generator, config: SyntheticConfig, ex
     least ``min_reaction`` seconds before the collision that keeping lane and speed causes.
     """
     accepted: list[Scenario] = []
-    stats = {"generated": 0, "infeasible": 0, "easy": 0, "unsolvable": 0, "too_little_time": 0}
+    stats = {"generated": 0, "infeasible": 0, "unavoidable_start": 0, "easy": 0, "unsolvable": 0, "too_little_time": 0}
     t0 = time.perf_counter()
     while len(accepted) < n:
         draw = (lambda: generate_naturalistic(gen)) if kind == "naturalistic" else (lambda: generate(kind, gen, config))
@@ -126,6 +126,11 @@ def _select(kind: str, n: int, gen: torch.Generator, config: SyntheticConfig, ex
         stats["generated"] += len(batch)
         feasible = [sc for sc in batch if not feasibility_problems(sc)]
         stats["infeasible"] += len(batch) - len(feasible)
+        if feasible:  # an ego that starts inside an unavoidable collision is infeasible too
+            trapped = unavoidable_at_start(make_bank(feasible).validate())
+            stats["unavoidable_start"] += int(trapped.sum())
+            stats["infeasible"] += int(trapped.sum())
+            feasible = [sc for sc, t in zip(feasible, trapped.tolist()) if not t]
         if not feasible:
             continue
         if kind == "naturalistic":  # everyday traffic: kept when feasible, easy or not (counted)

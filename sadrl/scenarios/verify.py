@@ -13,10 +13,13 @@ import torch
 from sadrl.envs.bank import ScenarioBank
 from sadrl.envs.builders import Scenario, Track
 from sadrl.envs.geometry import boxes_overlap
-from sadrl.envs.highway import HighwayEnv
 from sadrl.envs.metrics import Termination
+from sadrl.evaluate import evaluate
+from sadrl.modules.baselines import maintain_policy
+from sadrl.modules.hierarchy import make_env
+from sadrl.modules.shield import ShieldConfig, option_mask
 
-__all__ = ["Bounds", "tracks_overlap", "feasibility_problems", "maintain_outcomes"]
+__all__ = ["unavoidable_at_start", "Bounds", "tracks_overlap", "feasibility_problems", "maintain_outcomes"]
 
 
 @dataclass(frozen=True)
@@ -83,29 +86,36 @@ def feasibility_problems(sc: Scenario, bounds: Bounds = Bounds(), ego_length: fl
 def maintain_outcomes(bank: ScenarioBank, batch: int = 256, with_steps: bool = False):
     """Termination code of the "maintain" behaviour (keep lane, keep speed) in every scenario.
 
-    On straight lanes along the ego's heading, zero steering rate and zero acceleration keep
-    lane and speed exactly. Returns ``(S,)`` long :class:`~sadrl.envs.metrics.Termination` codes,
-    and with ``with_steps`` also the ``(S,)`` steps at which the episodes ended.
+    The pilot executes ``keep_lane/maintain`` without the shield, so the ego follows curved
+    lanes too. Returns ``(S,)`` long :class:`~sadrl.envs.metrics.Termination` codes, and with
+    ``with_steps`` also the ``(S,)`` steps at which the episodes ended.
     """
-    S = bank.batch_size[0]
-    codes = torch.zeros(S, dtype=torch.long)
-    ends = torch.zeros(S, dtype=torch.long)
-    for start in range(0, S, batch):
-        idx = torch.arange(start, min(S, start + batch))
-        env = HighwayEnv(bank[idx], batch_size=len(idx))
-        env.fix_scenarios(torch.arange(len(idx)))
-        td = env.reset()
-        done = torch.zeros(len(idx), dtype=torch.bool)
-        for k in range(int(bank.horizon[idx].max()) + 1):
-            td["action"] = torch.zeros(len(idx), 2)
-            out, td = env.step_and_maybe_reset(td)
-            nxt = out["next"]
-            ended = nxt["done"][:, 0] & ~done
-            codes[idx[ended]] = nxt["termination"][ended]
-            ends[idx[ended]] = k + 1
-            done |= nxt["done"][:, 0]
-            if done.all():
-                break
+    result = evaluate(maintain_policy(), bank, batch_size=batch, shield=ShieldConfig(enabled=False))
+    codes, ends = result.codes, result.steps
     if (codes == int(Termination.RUNNING)).any():
         raise RuntimeError("maintain_outcomes: an episode did not end within its horizon")
     return (codes, ends) if with_steps else codes
+
+
+@torch.no_grad()
+def unavoidable_at_start(bank: ScenarioBank, within: float = 1.0, batch: int = 1024) -> torch.Tensor:
+    """Scenarios whose ego starts inside an unavoidable collision.
+
+    Every one of the twelve options (hard braking, any lane change) meets another vehicle
+    within ``within`` seconds in the shield's prediction (the others at constant speed).
+
+    Returns:
+        ``(S,)`` bool.
+    """
+    S = bank.batch_size[0]
+    out = torch.zeros(S, dtype=torch.bool)
+    for start in range(0, S, batch):
+        idx = torch.arange(start, min(S, start + batch))
+        env, pilot = make_env(bank[idx], batch_size=len(idx), shield=ShieldConfig(enabled=False))
+        env.base_env.fix_scenarios(torch.arange(len(idx)))
+        td = env.reset()
+        state = {k: td["pilot", k] for k in td["pilot"].keys()}
+        view = option_mask(td["observation", "ego"], td["observation", "neighbors"], state, pilot.num_lanes,
+                           env.base_env.config.sensor_range, ShieldConfig(), pilot.options, pilot.vehicle.width)
+        out[idx] = (view["collision_time"] <= within).all(-1).cpu()
+    return out
