@@ -91,7 +91,8 @@ def _build(args: argparse.Namespace) -> int:
         sizes = {k: (args.train if args.train is not None else paper[k][0],
                      args.test if args.test is not None else paper[k][1]) for k in kinds[args.name]}
         out = Path(args.out or args.name)
-        manifest = ds.build_synthetic_set(out, sizes, seed=args.seed, overwrite=args.overwrite)
+        manifest = ds.build_synthetic_set(out, sizes, seed=args.seed, overwrite=args.overwrite,
+                                          easy_share=args.easy_share)
     for split, per_kind in manifest["splits"].items():
         for kind, stats in per_kind.items():
             extra = ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in stats.items()
@@ -166,6 +167,8 @@ def build_parser() -> argparse.ArgumentParser:
     build.add_argument("--test", type=int, default=None, help="test scenarios per type (paper: 200)")
     build.add_argument("--test-share", type=float, default=0.15, help="share of recordings for test (--from)")
     build.add_argument("--seed", type=int, default=0)
+    build.add_argument("--easy-share", type=float, default=0.0,
+                       help="a set with easy scenarios (WES): this share of each critical type solved by maintain")
     build.add_argument("--overwrite", action="store_true", help="replace an existing set")
     build.set_defaults(func=_build)
     render = scen_sub.add_parser("render", help="draw a CommonRoad scenario as PNG")

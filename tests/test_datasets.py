@@ -8,6 +8,7 @@ import torch
 import sadrl.scenarios.datasets as ds
 from sadrl.cli import main
 from sadrl.envs.builders import make_bank
+from sadrl.envs.metrics import Termination
 from sadrl.envs.commonroad import commonroad_xml, read_commonroad
 from sadrl.scenarios.from_commonroad import commonroad_from_scenario, scenario_from_commonroad
 from sadrl.scenarios.synthetic import generate
@@ -128,3 +129,17 @@ def test_a_naturalistic_part_builds_and_counts_easy_ones(tmp_path):
     assert stats["count"] == 2 and stats["easy"] >= 0 and stats["unsolvable"] == 0
     assert ds.load_set(tmp_path / "nat", "train").batch_size[0] == 2
     assert set(ds.DEFAULT_SIZES) == {"A", "B", "cutout", "naturalistic"}
+
+
+def test_a_wes_set_holds_easy_scenarios_at_the_stated_share(tmp_path):
+    from sadrl.scenarios.datasets import build_synthetic_set, load_set
+    from sadrl.scenarios.verify import maintain_outcomes
+
+    manifest = build_synthetic_set(tmp_path / "wes", {"A": (4, 2)}, seed=3, easy_share=0.5, stream=None)
+    assert manifest["easy_share"] == 0.5
+    st = manifest["splits"]["train"]["A"]
+    assert st["count"] == 4 and st["easy_included"] == 2 and st["easy_drafts"]["generated"] >= 2
+    codes = maintain_outcomes(load_set(tmp_path / "wes", "train"))
+    assert int((codes == int(Termination.GOAL_REACHED)).sum()) == 2  # exactly the easy share
+    with pytest.raises(ValueError, match="easy_share"):
+        build_synthetic_set(tmp_path / "bad", {"A": (1, 1)}, easy_share=1.5, stream=None)

@@ -37,7 +37,7 @@ from sadrl.scenarios.from_commonroad import (
 )
 from sadrl.scenarios.naturalistic import generate_naturalistic
 from sadrl.scenarios.search import PLANS, search
-from sadrl.scenarios.synthetic import TYPES, SyntheticConfig, generate
+from sadrl.scenarios.synthetic import MILD, TYPES, SyntheticConfig, generate
 from sadrl.scenarios.verify import feasibility_problems, maintain_outcomes, unavoidable_at_start
 
 __all__ = ["PAPER_SIZES", "DEFAULT_SIZES", "build_synthetic_set", "build_real_road_set", "load_set",
@@ -162,9 +162,29 @@ def _select(kind: str, n: int, gen: torch.Generator, config: SyntheticConfig, ex
     return accepted, stats
 
 
+def _select_easy(kind: str, n: int, gen: torch.Generator, label: str, stream) -> tuple[list[Scenario], dict]:
+    """``n`` feasible scenarios of the mild variant of ``kind`` that "maintain" solves, and the drop counts."""
+    accepted: list[Scenario] = []
+    stats = {"generated": 0, "infeasible": 0, "not_easy": 0}
+    t0 = time.perf_counter()
+    while len(accepted) < n:
+        batch = [generate(kind, gen, MILD) for _ in range(min(64, 2 * (n - len(accepted)) + 4))]
+        stats["generated"] += len(batch)
+        feasible = [sc for sc in batch if not feasibility_problems(sc)]
+        stats["infeasible"] += len(batch) - len(feasible)
+        if not feasible:
+            continue
+        codes = maintain_outcomes(make_bank(feasible).validate())
+        easy = [sc for sc, c in zip(feasible, codes.tolist()) if c == int(Termination.GOAL_REACHED)]
+        stats["not_easy"] += len(feasible) - len(easy)
+        accepted += easy[: n - len(accepted)]
+        _progress(label, len(accepted), n, t0, stream)
+    return accepted, stats
+
+
 def build_synthetic_set(out: str | os.PathLike, sizes: dict[str, tuple[int, int]] | None = None, seed: int = 0,
                         config: SyntheticConfig | None = None, exclude_easy: bool = True, overwrite: bool = False,
-                        stream=sys.stderr) -> dict:
+                        stream=sys.stderr, easy_share: float = 0.0) -> dict:
     """Generate, verify and write a synthetic set with train and test splits.
 
     Args:
@@ -179,10 +199,16 @@ def build_synthetic_set(out: str | os.PathLike, sizes: dict[str, tuple[int, int]
             always dropped and counted.
         overwrite: replace an existing set.
         stream: where the progress bar goes (None: silent).
+        easy_share: a set "with easy scenarios" (WES): this share of each critical type's
+            scenarios (rounded) are mild variants (:data:`~sadrl.scenarios.synthetic.MILD`)
+            that "maintain" solves, the rest critical ones selected as usual (easy ones
+            excluded, so the share is exact). 0: none.
 
     Returns:
         The manifest (also written as ``manifest.json``).
     """
+    if not 0.0 <= easy_share <= 1.0:
+        raise ValueError(f"build_synthetic_set: easy_share must lie in [0, 1], got {easy_share}")
     sizes = sizes or PAPER_SIZES
     config = config or SyntheticConfig()
     unknown = set(sizes) - set(KINDS)
@@ -190,7 +216,8 @@ def build_synthetic_set(out: str | os.PathLike, sizes: dict[str, tuple[int, int]
         raise ValueError(f"build_synthetic_set: unknown scenario type(s) {sorted(unknown)}, expected {KINDS}")
     with _Staging(Path(out), overwrite) as stage:
         ranges = {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(config).items()}
-        manifest = {"kind": "synthetic", "seed": seed, "exclude_easy": exclude_easy, "min_reaction_s": MIN_REACTION,
+        manifest = {"kind": "synthetic", "seed": seed, "exclude_easy": exclude_easy or easy_share > 0,
+                    "easy_share": easy_share, "min_reaction_s": MIN_REACTION,
                     "solvability": f"{len(PLANS)} option sequences through the pilot and the shield "
                                    "(sadrl.scenarios.search.PLANS)",
                     "config": ranges, "splits": {}}
@@ -200,7 +227,15 @@ def build_synthetic_set(out: str | os.PathLike, sizes: dict[str, tuple[int, int]
                 if kind not in sizes:
                     continue
                 gen = torch.Generator().manual_seed(seed * 1_000_003 + 97 * k_i + s_i)
-                scenarios, stats = _select(kind, sizes[kind][s_i], gen, config, exclude_easy, f"{split}/{kind}", stream)
+                n = sizes[kind][s_i]
+                n_easy = round(easy_share * n) if kind in TYPES else 0
+                scenarios, stats = _select(kind, n - n_easy, gen, config, exclude_easy or easy_share > 0,
+                                           f"{split}/{kind}", stream)
+                if n_easy:
+                    easy_gen = torch.Generator().manual_seed(seed * 1_000_003 + 97 * k_i + s_i + 50_000)
+                    easy, easy_stats = _select_easy(kind, n_easy, easy_gen, f"{split}/{kind} (easy)", stream)
+                    scenarios = scenarios + easy
+                    stats["easy_included"], stats["easy_drafts"] = n_easy, easy_stats
                 _write_scenarios(stage / split / kind, kind, scenarios)
                 manifest["splits"][split][kind] = {"count": len(scenarios), **stats}
         atomic_write_json(stage / "manifest.json", manifest)

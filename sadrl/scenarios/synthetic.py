@@ -33,7 +33,7 @@ import torch
 from sadrl.envs.builders import Scenario, Track, straight_road
 from sadrl.scenarios.verify import tracks_overlap
 
-__all__ = ["SyntheticConfig", "generate", "TYPES"]
+__all__ = ["SyntheticConfig", "MILD", "generate", "TYPES"]
 
 TYPES = ("A", "B", "cutout")
 KMH = 1 / 3.6
@@ -81,6 +81,15 @@ class SyntheticConfig:
     density: float = 12.0
     time_after_event: float = 12.0
     dt: float = 0.1
+
+
+#: Mild variants of the three types, for sets "with easy scenarios" (WES): the lead brakes
+#: gently to a speed it keeps, a cut-in ends far ahead and barely brakes, a cut-out reveals a
+#: gently braking vehicle far ahead. "Maintain" survives most of them; a WES set keeps only
+#: those it solves.
+MILD = SyntheticConfig(headway_a=(2.0, 3.5), decel_a=(0.5, 2.0), final_speed_share=(0.75, 0.95), p_standstill=0.0,
+                       cut_in_gap=(40.0, 80.0), cut_in_speed_share=(0.9, 1.0), decel_b=(0.3, 1.0),
+                       reveal_gap=(80.0, 150.0), decel_reveal=(0.3, 1.0))
 
 
 class _Draw:
