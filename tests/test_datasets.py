@@ -110,6 +110,8 @@ def test_real_road_set_splits_by_recording(tmp_path):
     assert train and test and not train & test and train | test == {f.name for f in files}
     bank = ds.load_set(tmp_path / "real", "test")
     assert bank.batch_size[0] == manifest["splits"]["test"]["real"]["count"] > 0
+    shares = manifest["splits"]["test"]["real"]["maintain_shares"]
+    assert sum(shares.values()) == pytest.approx(1.0) and shares["offroad"] == 0.0  # keep lane follows the road
 
 
 def test_cli_build_and_the_default_set(tmp_path, monkeypatch, capsys):

@@ -248,6 +248,7 @@ def build_real_road_set(out: str | os.PathLike, recordings: list, test_share: fl
 
     Each recording feeds either train or test (:func:`split_by_recording`); every vehicle recorded
     long enough becomes an ego (:func:`extract_ego_scenarios`); infeasible ones are dropped and counted.
+    The manifest also reports how "maintain" ends in each split (``maintain_shares``).
     """
     import warnings
 
@@ -266,8 +267,12 @@ def build_real_road_set(out: str | os.PathLike, recordings: list, test_share: fl
                             kept.append(sc)
                 _progress(f"{split}/real", i + 1, len(files), t0, stream)
             _write_scenarios(stage / split / "real", "real", kept)
-            manifest["splits"][split] = {"real": {"count": len(kept), "infeasible": dropped,
-                                                  "recordings": [Path(p).name for p in files]}}
+            entry = {"count": len(kept), "infeasible": dropped, "recordings": [Path(p).name for p in files]}
+            if kept:  # calibration: how "maintain" ends in them (the paper: 92 % reach the goal)
+                codes = maintain_outcomes(make_bank(kept).validate())
+                entry["maintain_shares"] = {t.label: float((codes == int(t)).float().mean())
+                                            for t in Termination if t != Termination.RUNNING}
+            manifest["splits"][split] = {"real": entry}
         atomic_write_json(stage / "manifest.json", manifest)
     return manifest
 
