@@ -1,0 +1,137 @@
+"""What the trainers share: scenario banks from the config, loggers, checkpoints, episode statistics."""
+
+from __future__ import annotations
+
+import collections
+import io
+import os
+import sys
+import time
+from pathlib import Path
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDictBase
+
+from sadrl.envs.bank import ScenarioBank
+from sadrl.envs.metrics import REASONS, Termination
+from sadrl.io import atomic_write_bytes
+
+__all__ = ["check_keys", "scenario_banks", "make_logger", "EpisodeStats", "save_checkpoint", "load_checkpoint",
+           "CheckpointError"]
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint that is missing, unreadable or not a sadrl checkpoint."""
+
+
+def check_keys(cfg: DictConfig, defaults: DictConfig, where: str = "") -> None:
+    """Raise a ValueError naming every key of ``cfg`` that ``defaults`` lacks, and wrong types."""
+    for key, value in cfg.items():
+        name = f"{where}{key}"
+        if key not in defaults:
+            raise ValueError(f"config: unknown key {name!r} (known here: {', '.join(map(str, defaults.keys()))})")
+        ref = defaults[key]
+        if isinstance(ref, DictConfig):
+            if not isinstance(value, DictConfig):
+                raise ValueError(f"config: {name} must be a mapping, got {value!r}")
+            check_keys(value, ref, f"{name}.")
+        elif ref is not None and value is not None:
+            number = (int, float)
+            ok = (isinstance(value, bool) == isinstance(ref, bool)
+                  and (isinstance(value, number) if isinstance(ref, number) else isinstance(value, type(ref))))
+            if not ok and not OmegaConf.is_list(ref):
+                raise ValueError(f"config: {name} expects {type(ref).__name__}, got {value!r}")
+
+
+def scenario_banks(cfg: DictConfig) -> tuple[ScenarioBank, ScenarioBank]:
+    """``(train, test)`` banks for ``cfg.scenarios``: the default set, a random-traffic bank, or a set folder."""
+    from sadrl.scenarios.datasets import ensure_default_set, load_set
+
+    source = str(cfg.source)
+    if source == "random":
+        from sadrl.envs.builders import random_traffic_bank
+
+        return random_traffic_bank(32, seed=1), random_traffic_bank(8, seed=2)
+    folder = ensure_default_set() if source == "default" else Path(source)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"scenarios.source: {folder} is not a scenario set folder")
+    return load_set(folder, cfg.train_split), load_set(folder, cfg.test_split)
+
+
+def make_logger(cfg: DictConfig, name: str):
+    """A TorchRL logger for ``cfg.logger.backend`` (``wandb``, ``csv``) or None for ``none``.
+
+    wandb runs offline unless ``WANDB_MODE=online`` and a login exist, so a run never waits.
+    """
+    backend = str(cfg.backend)
+    if backend == "none":
+        return None
+    if backend == "csv":
+        from torchrl.record.loggers import CSVLogger
+
+        return CSVLogger(exp_name=name, log_dir=str(cfg.dir))
+    if backend == "wandb":
+        from torchrl.record.loggers import WandbLogger
+
+        online = os.environ.get("WANDB_MODE") == "online"
+        os.environ.setdefault("WANDB_MODE", "offline")
+        Path(cfg.dir).mkdir(parents=True, exist_ok=True)
+        logger = WandbLogger(exp_name=name, offline=not online, save_dir=str(cfg.dir), project=str(cfg.project))
+        if not online:
+            print(f"wandb: offline run under {cfg.dir}/wandb; upload it with `wandb sync {cfg.dir}/wandb/offline-run-*`",
+                  file=sys.stderr)
+        return logger
+    raise ValueError(f"config: logger.backend must be wandb, csv or none, got {backend!r}")
+
+
+class EpisodeStats:
+    """Moving averages over the last ``window`` finished training episodes."""
+
+    def __init__(self, window: int = 500):
+        self.codes = collections.deque(maxlen=window)
+        self.lengths = collections.deque(maxlen=window)
+        self.interventions = collections.deque(maxlen=window)
+        self.episodes = 0
+
+    def update(self, batch: TensorDictBase) -> None:
+        """Add the episodes that end in a collected batch (``[B, T]``)."""
+        nxt = batch["next"]
+        done = nxt["done"][..., 0]
+        self.codes.extend(nxt["termination"][done].tolist())
+        self.lengths.extend((nxt["state", "t"][done]).tolist())
+        if "shield_interventions" in nxt.keys():
+            self.interventions.extend(nxt["shield_interventions"][done].tolist())
+        self.episodes += int(done.sum())
+
+    def summary(self) -> dict[str, float]:
+        if not self.codes:
+            return {}
+        codes = torch.tensor(list(self.codes))
+        out = {f"train/share_{r}": float((codes == int(Termination[r.upper()])).float().mean()) for r in REASONS}
+        out["train/episode_length"] = float(torch.tensor(list(self.lengths), dtype=torch.float).mean())
+        if self.interventions:
+            out["train/shield_interventions"] = float(torch.tensor(list(self.interventions), dtype=torch.float).mean())
+        out["train/episodes"] = self.episodes
+        return out
+
+
+def save_checkpoint(path: str | os.PathLike, state: dict) -> Path:
+    """Write ``state`` (tensors, numbers, strings, nested dicts) atomically."""
+    buf = io.BytesIO()
+    torch.save({"format": "sadrl-checkpoint-1", "time": time.time(), **state}, buf)
+    return atomic_write_bytes(path, buf.getvalue())
+
+
+def load_checkpoint(path: str | os.PathLike) -> dict:
+    """Read a checkpoint with ``weights_only=True``; a clear error when it is missing or corrupt."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such checkpoint")
+    try:
+        state = torch.load(path, weights_only=True, map_location="cpu")
+    except Exception as e:  # a truncated or foreign file
+        raise CheckpointError(f"{path}: not a readable checkpoint ({type(e).__name__}: {e})") from e
+    if not isinstance(state, dict) or state.get("format") != "sadrl-checkpoint-1":
+        raise CheckpointError(f"{path}: not a sadrl checkpoint")
+    return state

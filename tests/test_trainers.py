@@ -1,0 +1,56 @@
+"""Trainers: a smoke run, resume continues the frame count, bad config and checkpoints fail clearly."""
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+
+from sadrl.trainers._common import CheckpointError, load_checkpoint, save_checkpoint
+from sadrl.trainers.a2c import CONFIGS, train
+
+
+def config(tmp_path, *overrides):
+    with initialize_config_dir(config_dir=str(CONFIGS), version_base="1.3"):
+        return compose("a2c", overrides=[
+            "scenarios.source=random", "env.batch_size=16", "collector.frames_per_batch=320",
+            "eval.interval_frames=640", "checkpoint.interval_frames=640", f"checkpoint.path={tmp_path}/a2c.pt",
+            f"logger.dir={tmp_path}/runs", *overrides])
+
+
+def test_a2c_smoke_run_logs_and_checkpoints(tmp_path):
+    last = train(config(tmp_path, "collector.total_frames=1280", "logger.backend=csv"))
+    assert last["frames"] == 1280 and last["time/frames_per_s"] > 0
+    assert {"train/loss_objective", "train/loss_critic", "test/share/goal_reached"} <= set(last)
+    state = load_checkpoint(tmp_path / "a2c.pt")
+    assert state["frames"] == 1280 and "actor" in state and "optim" in state
+    assert list((tmp_path / "runs").rglob("*.csv"))
+
+
+def test_resume_continues_the_frame_count(tmp_path):
+    train(config(tmp_path, "collector.total_frames=640", "logger.backend=none"))
+    first = load_checkpoint(tmp_path / "a2c.pt")
+    last = train(config(tmp_path, "collector.total_frames=1280", "logger.backend=none", f"resume={tmp_path}/a2c.pt"))
+    assert last["frames"] == 1280
+    again = load_checkpoint(tmp_path / "a2c.pt")
+    assert again["frames"] == 1280
+    moved = [k for k in first["actor"] if not torch.equal(first["actor"][k], again["actor"][k])]
+    assert moved  # the resumed run trained on from the saved weights
+
+
+def test_unknown_keys_and_wrong_types_stop_before_training(tmp_path):
+    with pytest.raises(ValueError, match="unknown key 'env.batchsize'"):
+        train(config(tmp_path, "+env.batchsize=3"))
+    with pytest.raises(ValueError, match="optim.lr expects float"):
+        train(config(tmp_path, "optim.lr=fast"))
+
+
+def test_missing_or_corrupt_checkpoints_give_clear_errors(tmp_path):
+    with pytest.raises(CheckpointError, match="no such checkpoint"):
+        load_checkpoint(tmp_path / "none.pt")
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="not a readable checkpoint"):
+        load_checkpoint(bad)
+    good = save_checkpoint(tmp_path / "good.pt", {"frames": 3})
+    assert load_checkpoint(good)["frames"] == 3
+    with pytest.raises(CheckpointError, match="bad.pt"):
+        train(config(tmp_path, f"resume={bad}"))
