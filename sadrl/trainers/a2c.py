@@ -67,6 +67,7 @@ def train(cfg: DictConfig) -> dict:
     next_eval = (frames // cfg.eval.interval_frames + 1) * cfg.eval.interval_frames
     next_ckpt = (frames // cfg.checkpoint.interval_frames + 1) * cfg.checkpoint.interval_frames
     last: dict = {}
+    test_g = math.nan
     t_start, frames_start = time.perf_counter(), frames
 
     def checkpoint() -> None:
@@ -100,9 +101,11 @@ def train(cfg: DictConfig) -> dict:
         if logger is not None:
             for key, value in last.items():
                 logger.log_scalar(key, value, step=frames)
-        goal = last.get("train/share_goal_reached", math.nan)
+        goal, test_goal = last.get("train/share_goal_reached", math.nan), test_g
+        if "test/share/goal_reached" in last:
+            test_goal = test_g = last["test/share/goal_reached"]
         print(f"\rframes {frames:>10,}/{total:,}  {fps:>9,.0f} frames/s  goal (train, last {len(stats.codes)}) "
-              f"{goal:6.1%}", end="", flush=True)
+              f"{goal:6.1%}  G (test) {test_goal:6.1%}", end="", flush=True)
         if frames >= next_ckpt:
             checkpoint()
             next_ckpt += cfg.checkpoint.interval_frames
