@@ -7,10 +7,10 @@ scenarios:
   train_split: train
   test_split: test
 env:
-  batch_size: 256
-  compile: false         # torch.compile the env core, the pilot and the shield (about a minute to compile)
+  batch_size: 1024
+  compile: true          # torch.compile the env core, the pilot and the shield (half a minute to compile)
 collector:
-  frames_per_batch: 4096 # batch_size x steps per update
+  frames_per_batch: 16384 # batch_size x steps per update
   total_frames: 1000000
 loss:
   gamma: 0.99

@@ -11,7 +11,7 @@ from sadrl.trainers.a2c import CONFIGS, train
 def config(tmp_path, *overrides):
     with initialize_config_dir(config_dir=str(CONFIGS), version_base="1.3"):
         return compose("a2c", overrides=[
-            "scenarios.source=random", "env.batch_size=16", "collector.frames_per_batch=320",
+            "scenarios.source=random", "env.batch_size=16", "env.compile=false", "collector.frames_per_batch=320",
             "eval.interval_frames=640", "checkpoint.interval_frames=640", f"checkpoint.path={tmp_path}/a2c.pt",
             f"logger.dir={tmp_path}/runs", *overrides])
 
@@ -54,3 +54,23 @@ def test_missing_or_corrupt_checkpoints_give_clear_errors(tmp_path):
     assert load_checkpoint(good)["frames"] == 3
     with pytest.raises(CheckpointError, match="bad.pt"):
         train(config(tmp_path, f"resume={bad}"))
+
+
+@pytest.mark.slow
+def test_a2c_learns_a_type_a_scenario_that_maintain_and_random_fail(tmp_path):
+    """One type A scenario: maintain collides, random options never reach the goal (20 seeds);
+    A2C's greedy policy reaches it after 320,000 frames (seen: from about 220,000 on)."""
+    from sadrl.evaluate import evaluate
+    from sadrl.modules.baselines import RandomOption, maintain_policy
+    from sadrl.scenarios.datasets import build_synthetic_set, load_set
+
+    build_synthetic_set(tmp_path / "one", {"A": (1, 1)}, seed=0, stream=None)
+    bank = load_set(tmp_path / "one", "train")
+    assert evaluate(maintain_policy(), bank).counts["collision"] == 1
+    assert all(evaluate(RandomOption(seed=s), bank).goal_rate == 0.0 for s in range(20))
+    last = train(config(tmp_path, f"scenarios.source={tmp_path / 'one'}", "scenarios.test_split=train",
+                        "logger.backend=none", "env.batch_size=128", "collector.frames_per_batch=2048",
+                        "collector.total_frames=320000", "eval.interval_frames=1000000",
+                        "checkpoint.interval_frames=1000000"))
+    assert last["test/share/goal_reached"] == 1.0
+    assert last["train/share_goal_reached"] > 0.1  # the sampling policy gets there too, more and more often
