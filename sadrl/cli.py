@@ -128,6 +128,32 @@ def _render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _evaluate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from sadrl.evaluation_report import evaluate_sets, markdown_table, write_report
+    from sadrl.scenarios.datasets import ensure_default_set, load_set
+
+    banks = {}
+    for folder in args.sets:
+        path = ensure_default_set() if folder == "default" else Path(folder)
+        kinds = sorted(p.name for p in (path / args.split).iterdir() if p.is_dir()) if (path / args.split).is_dir() else []
+        if not kinds:
+            print(f"ERROR {path}: no split {args.split!r} with scenarios", file=sys.stderr)
+            return 1
+        for kind in kinds:
+            banks[f"{path.name}/{args.split}/{kind}"] = load_set(path, args.split, kinds=[kind])
+    try:
+        rows = evaluate_sets(args.policies, banks)
+    except (ValueError, FileNotFoundError, RuntimeError) as e:
+        print(f"ERROR {e}", file=sys.stderr)
+        return 1
+    print(markdown_table(rows), end="")
+    md, csv_path = write_report(rows, args.out)
+    print(f"wrote {md} and {csv_path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="sadrl", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -153,6 +179,12 @@ def build_parser() -> argparse.ArgumentParser:
                      ("--json", dict(default=None, help="also write the rows to this JSON file"))):
         stack.add_argument(flag, **kw)
     stack.set_defaults(func=_bench)
+    ev = sub.add_parser("evaluate", help="run policies once on every scenario of sets: G and termination shares")
+    ev.add_argument("policies", nargs="+", help="maintain, random, rule-based, a checkpoint .pt, or module:attribute")
+    ev.add_argument("--sets", nargs="+", default=["default"], help="scenario set folders (default: the embedded set)")
+    ev.add_argument("--split", default="test", help="split to evaluate (default: test)")
+    ev.add_argument("--out", default="results/evaluation", help="writes OUT.md and OUT.csv")
+    ev.set_defaults(func=_evaluate)
     scen = sub.add_parser("scenarios", help="scenario files")
     scen_sub = scen.add_subparsers(dest="what", required=True)
     inspect = scen_sub.add_parser("inspect", help="one summary line per CommonRoad file; exit 1 if any fails")

@@ -1,0 +1,93 @@
+"""``sadrl evaluate``: policies by name, checkpoint or Python path, on scenario sets; Markdown and CSV out."""
+
+from __future__ import annotations
+
+import csv
+import importlib
+import io
+from pathlib import Path
+
+import torch
+import yaml
+from tensordict.nn import TensorDictModuleBase
+
+from sadrl.envs.bank import ScenarioBank
+from sadrl.envs.metrics import REASONS
+from sadrl.evaluate import evaluate
+from sadrl.io import atomic_write_text
+
+__all__ = ["load_policy", "evaluate_sets", "markdown_table", "csv_text"]
+
+BASELINES = ("maintain", "random", "rule-based")
+
+
+def load_policy(spec: str, bank: ScenarioBank) -> TensorDictModuleBase:
+    """A high-level policy from a baseline name, a trainer checkpoint (``.pt``) or ``module:attribute``.
+
+    ``module:attribute`` names a ``TensorDictModule`` or a function of no arguments that returns one.
+    """
+    from sadrl.modules.baselines import RandomOption, RuleBasedDriver, maintain_policy
+
+    if spec == "maintain":
+        return maintain_policy()
+    if spec == "random":
+        return RandomOption(seed=0)
+    if spec == "rule-based":
+        return RuleBasedDriver()
+    if spec.endswith(".pt"):
+        from sadrl.modules.hierarchy import make_env
+        from sadrl.modules.networks import make_option_actor
+        from sadrl.trainers._common import load_checkpoint
+
+        state = load_checkpoint(spec)
+        hidden = tuple(yaml.safe_load(state["config"])["network"]["hidden"])
+        env, _ = make_env(bank, batch_size=1)
+        actor = make_option_actor(env, hidden)
+        actor.load_state_dict(state["actor"])
+        return actor
+    if ":" in spec:
+        module, _, attr = spec.partition(":")
+        try:
+            obj = getattr(importlib.import_module(module), attr)
+        except (ImportError, AttributeError) as e:
+            raise ValueError(f"policy {spec!r}: cannot import it ({e})") from e
+        policy = obj if isinstance(obj, torch.nn.Module) else obj()
+        if not isinstance(policy, TensorDictModuleBase):
+            raise ValueError(f"policy {spec!r}: not a TensorDictModule (got {type(policy).__name__})")
+        return policy
+    raise ValueError(f"policy {spec!r}: expected one of {BASELINES}, a checkpoint .pt or module:attribute")
+
+
+def evaluate_sets(policies: list[str], banks: dict[str, ScenarioBank]) -> list[dict]:
+    """One row per policy and set: scenarios, G in percent and the share of every reason."""
+    rows = []
+    for spec in policies:
+        for name, bank in banks.items():
+            result = evaluate(load_policy(spec, bank), bank)
+            rows.append({"policy": spec, "set": name, "scenarios": result.episodes,
+                         "G_percent": 100.0 * result.goal_rate, **{r: s for r, s in result.shares.items()}})
+    return rows
+
+
+def markdown_table(rows: list[dict]) -> str:
+    head = "| policy | set | scenarios | G [%] | " + " | ".join(REASONS) + " |"
+    lines = [head, "|---|---|---:|---:|" + "---:|" * len(REASONS)]
+    for r in rows:
+        lines.append(f"| {r['policy']} | {r['set']} | {r['scenarios']} | {r['G_percent']:.1f} | "
+                     + " | ".join(f"{100 * r[k]:.1f} %" for k in REASONS) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def csv_text(rows: list[dict]) -> str:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    writer.writeheader()
+    writer.writerows(rows)
+    return buf.getvalue()
+
+
+def write_report(rows: list[dict], out: str | Path) -> tuple[Path, Path]:
+    """``OUT.md`` and ``OUT.csv``, atomically."""
+    out = Path(out)
+    return (atomic_write_text(out.with_suffix(".md"), markdown_table(rows)),
+            atomic_write_text(out.with_suffix(".csv"), csv_text(rows)))
