@@ -8,9 +8,9 @@ from sadrl.trainers._common import CheckpointError, load_checkpoint, save_checkp
 from sadrl.trainers.a2c import CONFIGS, train
 
 
-def config(tmp_path, *overrides):
+def config(tmp_path, *overrides, name="a2c"):
     with initialize_config_dir(config_dir=str(CONFIGS), version_base="1.3"):
-        return compose("a2c", overrides=[
+        return compose(name, overrides=[
             "scenarios.source=random", "env.batch_size=16", "env.compile=false", "collector.frames_per_batch=320",
             "eval.interval_frames=640", "checkpoint.interval_frames=640", f"checkpoint.path={tmp_path}/a2c.pt",
             f"logger.dir={tmp_path}/runs", *overrides])
@@ -23,6 +23,17 @@ def test_a2c_smoke_run_logs_and_checkpoints(tmp_path):
     state = load_checkpoint(tmp_path / "a2c.pt")
     assert state["frames"] == 1280 and "actor" in state and "optim" in state
     assert list((tmp_path / "runs").rglob("*.csv"))
+
+
+def test_ppo_smoke_run_takes_several_minibatch_steps(tmp_path):
+    cfg = config(tmp_path, "collector.total_frames=640", "logger.backend=none", "loss.minibatch_size=80",
+                 "loss.epochs=2", name="ppo")
+    last = train(cfg, "ppo")
+    state = load_checkpoint(tmp_path / "a2c.pt")  # checkpoint.path is overridden to the same file
+    assert last["frames"] == 640 and state["algo"] == "ppo"
+    # 2 batches x 2 epochs x 4 minibatches of 80 frames: 16 optimiser steps.
+    steps = {int(v["step"]) for v in state["optim"]["state"].values()}
+    assert steps == {16}
 
 
 def test_resume_continues_the_frame_count(tmp_path):

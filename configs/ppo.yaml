@@ -1,0 +1,38 @@
+# python -m sadrl.trainers.ppo [key=value ...]  (Hydra; e.g. collector.total_frames=1e6 logger.backend=csv)
+seed: 0
+device: cpu
+threads: 1
+scenarios:
+  source: default        # default (the embedded set, built on first use) | random | a set folder
+  train_split: train
+  test_split: test
+env:
+  batch_size: 1024
+  compile: true          # torch.compile the env core, the pilot and the shield (half a minute to compile)
+collector:
+  frames_per_batch: 16384 # batch_size x steps per update
+  total_frames: 1000000
+loss:
+  gamma: 0.99
+  gae_lambda: 0.95
+  entropy_coeff: 0.01
+  critic_coeff: 0.5
+  clip_epsilon: 0.2
+  epochs: 4              # passes over each collected batch
+  minibatch_size: 4096
+optim:
+  lr: 0.0003
+  max_grad_norm: 0.5
+network:
+  hidden: [64, 64]
+logger:
+  backend: wandb         # wandb (offline unless logged in and WANDB_MODE=online) | csv | none
+  project: sadrl
+  dir: runs
+  window: 500            # episodes in the moving averages of the termination shares
+eval:
+  interval_frames: 250000
+checkpoint:
+  interval_frames: 250000
+  path: checkpoints/ppo.pt
+resume: null             # a checkpoint to continue from
