@@ -38,6 +38,21 @@ def _sync(device: str) -> None:
         torch.cuda.synchronize()
 
 
+@torch.no_grad()
+def _timed_rollouts(env, policy, B: int, n: int, repeats: int, device: str) -> dict:
+    """A warm-up rollout (and compilation), then the median of ``repeats`` timed ``n``-step rollouts."""
+    env.rollout(5, policy, break_when_any_done=False)
+    times = []
+    for _ in range(repeats):
+        _sync(device)
+        t0 = time.perf_counter()
+        env.rollout(n, policy, break_when_any_done=False)
+        _sync(device)
+        times.append(time.perf_counter() - t0)
+    dt = sorted(times)[len(times) // 2]
+    return {"B": B, "steps": n, "repeats": repeats, "env_steps_per_s": B * n / dt, "ms_per_step": 1e3 * dt / n}
+
+
 def bench_env(batch_sizes=(1, 256, 4096, 16384), vehicles: int = 24, steps: int | None = None,
               device: str = "cpu", compile: bool = True, scenarios: int = 64, repeats: int = 3,
               log=print) -> list[dict]:
@@ -61,16 +76,7 @@ def bench_env(batch_sizes=(1, 256, 4096, 16384), vehicles: int = 24, steps: int 
     for B in batch_sizes:
         env = HighwayEnv(bank, batch_size=B, config=HighwayConfig(compile=compile), device=device, seed=0)
         n = steps or max(20, min(2000, 200_000 // B))
-        env.rollout(5, break_when_any_done=False)  # warm-up (and compilation)
-        times = []
-        for _ in range(repeats):
-            _sync(device)
-            t0 = time.perf_counter()
-            env.rollout(n, break_when_any_done=False)
-            _sync(device)
-            times.append(time.perf_counter() - t0)
-        dt = sorted(times)[len(times) // 2]  # the median of the repeats
-        row = {"B": B, "steps": n, "repeats": repeats, "env_steps_per_s": B * n / dt, "ms_per_step": 1e3 * dt / n}
+        row = _timed_rollouts(env, None, B, n, repeats, device)
         log(f"B={B:>6}  {row['env_steps_per_s']:>12,.0f} env-steps/s  {row['ms_per_step']:8.3f} ms/step")
         rows.append(row)
     return rows
@@ -101,18 +107,7 @@ def bench_stack(batch_sizes=(256, 4096), vehicles: int = 24, steps: int | None =
         high = make_option_actor(env).to(env.device) if policy == "actor" else RuleBasedDriver(env.base_env.config.sensor_range)
         run = hierarchical_policy(high, pilot)
         n = steps or max(20, min(1000, 100_000 // B))
-        with torch.no_grad():
-            env.rollout(5, run, break_when_any_done=False)  # warm-up (and compilation)
-            times = []
-            for _ in range(repeats):
-                _sync(device)
-                t0 = time.perf_counter()
-                env.rollout(n, run, break_when_any_done=False)
-                _sync(device)
-                times.append(time.perf_counter() - t0)
-        dt = sorted(times)[len(times) // 2]
-        row = {"B": B, "steps": n, "repeats": repeats, "policy": policy, "env_steps_per_s": B * n / dt,
-               "ms_per_step": 1e3 * dt / n}
+        row = {**_timed_rollouts(env, run, B, n, repeats, device), "policy": policy}
         log(f"B={B:>6}  {row['env_steps_per_s']:>12,.0f} env-steps/s  {row['ms_per_step']:8.3f} ms/step  ({policy})")
         rows.append(row)
     return rows

@@ -20,23 +20,27 @@ sys.path.insert(0, str(ROOT))
 from sadrl.io import atomic_write_text  # noqa: E402
 
 
-def bench_env_table() -> str:
-    files = sorted((ROOT / "results" / "bench").glob("env-*.json"))
+def bench_table(what: str) -> str:
+    """The rows of every ``results/bench/<what>-*.json``, with the machines and commands."""
+    files = sorted((ROOT / "results" / "bench").glob(f"{what}-*.json"))
     if not files:
-        return "_No benchmark results yet: run `sadrl bench env --json results/bench/env-cpu.json`._"
-    lines = ["| file | device | threads | compiled | B | env-steps/s | ms/step |", "|---|---|---|---|---:|---:|---:|"]
-    machines = {}
+        return f"_No benchmark results yet: run `sadrl bench {what} --json results/bench/{what}-cpu.json`._"
+    policy = what == "stack"  # the stack rows name their high-level policy
+    lines = ["| file | device | threads | compiled | " + ("policy | " if policy else "") + "B | env-steps/s | ms/step |",
+             "|---|---|---|---|" + ("---|" if policy else "") + "---:|---:|---:|"]
+    machines, cmds = {}, set()
     for f in files:
         data = json.loads(f.read_text())
         m = data["machine"]
         machines[f"{m['cpu']}, {m['cores']} cores, torch {m['torch']}"] = True
+        cmds.add(m["command"])
         for row in data["rows"]:
             lines.append(
-                f"| `{f.name}` | {m['device']} | {m['threads']} | {'yes' if data['compile'] else 'no'} | {row['B']:,} "
-                f"| {row['env_steps_per_s']:,.0f} | {row['ms_per_step']:.3f} |")
-    cmds = sorted({json.loads(f.read_text())["machine"]["command"] for f in files})
+                f"| `{f.name}` | {m['device']} | {m['threads']} | {'yes' if data['compile'] else 'no'} | "
+                + (f"{row['policy']} | " if policy else "")
+                + f"{row['B']:,} | {row['env_steps_per_s']:,.0f} | {row['ms_per_step']:.3f} |")
     lines.append("")
-    lines.append("Measured on: " + "; ".join(machines) + ". Commands: " + "; ".join(f"`{c}`" for c in cmds) + ".")
+    lines.append("Measured on: " + "; ".join(machines) + ". Commands: " + "; ".join(f"`{c}`" for c in sorted(cmds)) + ".")
     return "\n".join(lines)
 
 
@@ -57,25 +61,6 @@ def default_set_table() -> str:
     return "\n".join(lines)
 
 
-def bench_stack_table() -> str:
-    files = sorted((ROOT / "results" / "bench").glob("stack-*.json"))
-    if not files:
-        return "_No results yet: run `sadrl bench stack --json results/bench/stack-cpu.json`._"
-    lines = ["| file | device | threads | compiled | policy | B | env-steps/s | ms/step |",
-             "|---|---|---|---|---|---:|---:|---:|"]
-    cmds = []
-    for f in files:
-        data = json.loads(f.read_text())
-        m = data["machine"]
-        cmds.append(m["command"])
-        for row in data["rows"]:
-            lines.append(f"| `{f.name}` | {m['device']} | {m['threads']} | {'yes' if data['compile'] else 'no'} "
-                         f"| {row['policy']} | {row['B']:,} | {row['env_steps_per_s']:,.0f} | {row['ms_per_step']:.3f} |")
-    lines.append("")
-    lines.append("Commands: " + "; ".join(f"`{c}`" for c in sorted(set(cmds))) + ".")
-    return "\n".join(lines)
-
-
 def baselines_table() -> str:
     f = ROOT / "results" / "baselines" / "default-test.json"
     if not f.exists():
@@ -93,8 +78,8 @@ def baselines_table() -> str:
     return "\n".join(lines)
 
 
-TABLES = {"bench-env": bench_env_table, "default-set": default_set_table, "bench-stack": bench_stack_table,
-          "baselines": baselines_table}
+TABLES = {"bench-env": lambda: bench_table("env"), "default-set": default_set_table,
+          "bench-stack": lambda: bench_table("stack"), "baselines": baselines_table}
 
 
 def main() -> int:
