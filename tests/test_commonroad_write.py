@@ -3,7 +3,6 @@
 import re
 import warnings
 from dataclasses import fields
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -4,7 +4,6 @@ import math
 
 import pytest
 import torch
-from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs, step_mdp
 
 from sadrl.envs.builders import random_traffic_bank
@@ -151,7 +150,7 @@ def test_offroad_when_steering_away():
     ego = out["state", "ego"][0]
     # The left road edge is at y = 3 * 3.5 - 0.5 * 3.5 = 8.75 m (middle lane centre y = 3.5).
     b = env.config.vehicle.b
-    cx, cy, psi = ego[0] + b * torch.cos(ego[4]), ego[1] + b * torch.sin(ego[4]), ego[4]
+    cy, psi = ego[1] + b * torch.sin(ego[4]), ego[4]
     hl, hw = env.config.vehicle.length / 2, env.config.vehicle.width / 2
     top = cy + hl * torch.sin(psi).abs() + hw * torch.cos(psi)
     assert top > 8.75

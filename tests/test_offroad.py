@@ -11,7 +11,7 @@ from sadrl.envs.highway import HighwayEnv
 from sadrl.envs.road import project_points
 
 shapely = pytest.importorskip("shapely")
-from shapely.geometry import LineString, Point, Polygon  # noqa: E402
+from shapely.geometry import LineString, Point  # noqa: E402
 from shapely.ops import unary_union  # noqa: E402
 
 

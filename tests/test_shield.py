@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from .hierarchy_helpers import drive
-from .scenarios import bank, free_road_goal, lane_y
+from .scenarios import bank, free_road_goal
 from sadrl.envs.builders import follow_lane, random_traffic_bank
 from sadrl.modules.baselines import RandomOption
 from sadrl.modules.hierarchy import hierarchical_policy, make_env

@@ -1,7 +1,5 @@
 """Synthetic critical scenarios (A, B, cut-out): ranges, feasibility, determinism, calibration."""
 
-import math
-
 import pytest
 import torch
 

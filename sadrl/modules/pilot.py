@@ -31,7 +31,8 @@ from sadrl.envs import observation as ob
 from sadrl.envs.dynamics import VEHICLE_TYPE_2, VehicleParams
 from sadrl.modules.options import CHANGE_LEFT, CHANGE_RIGHT, KEEP_LANE, OptionConfig, split_option
 
-__all__ = ["PILOT_STATE", "Pilot", "pilot_step", "abort_lane_change", "pilot_state_spec", "pilot_primer"]
+__all__ = ["PILOT_STATE", "Pilot", "pilot_step", "abort_lane_change", "pilot_state_spec", "pilot_primer",
+           "smooth_step"]
 
 #: The maneuver state, each ``(B,)``.
 PILOT_STATE = (
@@ -59,7 +60,7 @@ def pilot_primer(batch_shape: torch.Size | tuple = (), device: torch.device | st
                                       device=device), default_value=0.0, reset_key="_reset")
 
 
-def _quintic(tau: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+def smooth_step(tau: Tensor) -> tuple[Tensor, Tensor, Tensor]:
     """The smooth step ``10 t^3 - 15 t^4 + 6 t^5`` and its first two derivatives in ``t``."""
     t2 = tau * tau
     return (t2 * tau * (10 - 15 * tau + 6 * t2), t2 * (30 - 60 * tau + 30 * t2), tau * (60 - 180 * tau + 120 * t2))
@@ -117,9 +118,8 @@ def pilot_step(
     # The profile's feed-forward looks ahead by the steering servo's lag.
     tau = (elapsed / T).clamp(0.0, 1.0)
     tau_ff = ((elapsed + max(options.steering_time_constant, dt)) / T).clamp(0.0, 1.0)
-    p, _, _ = _quintic(tau)
-    _, dp, ddp = _quintic(tau_ff)
-    _, dp_now, _ = _quintic(tau)
+    p, dp_now, _ = smooth_step(tau)
+    _, dp, ddp = smooth_step(tau_ff)
     zero = torch.zeros_like(e)
     e_ref = torch.where(active, offset0 * (1 - p), zero)
     de_ref = torch.where(active, -offset0 * dp_now / T, zero)
@@ -216,15 +216,20 @@ class Pilot(TensorDictModuleBase):
                    compile=base.config.compile)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        option = tensordict.get(self.option_key)
-        ego = tensordict.get(("observation", "ego"))
-        state = self.read_state(tensordict)
-        control, new = self._step_fn(option.reshape(-1), ego.reshape(-1, ego.shape[-1]), state, self.num_lanes,
-                                     self.dt, self.vehicle, self.options)
+        control, new = self.control(tensordict, tensordict.get(self.option_key))
         tensordict.set("action", control.reshape(*tensordict.batch_size, 2))
         for k in PILOT_STATE:
             tensordict.set(("next", "pilot", k), new[k].reshape(tensordict.batch_size))
         return tensordict
+
+    def control(self, tensordict: TensorDictBase, option: Tensor) -> tuple[Tensor, dict[str, Tensor]]:
+        """:func:`pilot_step` for ``option`` from the observation and maneuver state in ``tensordict``.
+
+        Returns the ``(B, 2)`` control and the state after the step, flattened to ``(B,)``.
+        """
+        ego = tensordict.get(("observation", "ego"))
+        return self._step_fn(option.reshape(-1), ego.reshape(-1, ego.shape[-1]), self.read_state(tensordict),
+                             self.num_lanes, self.dt, self.vehicle, self.options)
 
     def read_state(self, tensordict: TensorDictBase) -> dict[str, Tensor]:
         """The maneuver state in ``tensordict``, flattened to ``(B,)`` (zeros where absent)."""

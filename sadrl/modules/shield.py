@@ -28,9 +28,9 @@ from torchrl.data import Categorical, Unbounded
 from torchrl.envs import Transform
 
 from sadrl.envs import observation as ob
-from sadrl.envs.dynamics import VEHICLE_TYPE_2, VehicleParams
+from sadrl.envs.dynamics import VEHICLE_TYPE_2
 from sadrl.modules.options import CHANGE_LEFT, CHANGE_RIGHT, KEEP_LANE, LONGITUDINAL, NUM_OPTIONS, OptionConfig
-from sadrl.modules.pilot import PILOT_STATE, Pilot, abort_lane_change, pilot_step
+from sadrl.modules.pilot import PILOT_STATE, Pilot, abort_lane_change, smooth_step
 
 __all__ = ["ShieldConfig", "first_contact", "crossing_times", "lane_change_safe", "option_mask", "safest_allowed", "Shield"]
 
@@ -143,10 +143,8 @@ def crossing_times(lane_width: Tensor, ego_width: float, duration: float) -> tup
     def at(f: Tensor) -> Tensor:  # invert the smooth step by Newton's method (it is monotonic)
         tau = f
         for _ in range(6):
-            t2 = tau * tau
-            p = t2 * tau * (10 - 15 * tau + 6 * t2)
-            dp = (30 * t2 * (1 - tau) * (1 - tau)).clamp_min(1e-3)
-            tau = (tau - (p - f) / dp).clamp(0.0, 1.0)
+            p, dp, _ = smooth_step(tau)
+            tau = (tau - (p - f) / dp.clamp_min(1e-3)).clamp(0.0, 1.0)
         return tau * duration
 
     return at(0.5 * (w - ego_width) / w), at(0.5 * (w + ego_width) / w)
@@ -167,12 +165,6 @@ def lane_change_safe(gap: Tensor, rel_speed: Tensor, present: Tensor, cfg: Shiel
     ttc = torch.where(closing > 0, gap / closing.clamp_min(1e-6), torch.inf)
     ok = ((gap >= cfg.min_gap) & (ttc >= cfg.min_ttc)) | ~present
     return ok[:, 0] & ok[:, 1]
-
-
-def _neighbors(neighbors: Tensor, sensor_range: float) -> tuple[Tensor, Tensor, Tensor]:
-    gap = neighbors[..., _NB["gap"]] * sensor_range
-    rel = neighbors[..., _NB["relative_speed"]] * ob.SPEED_SCALE
-    return gap, rel, neighbors[..., _NB["present"]] > 0.5
 
 
 def option_mask(ego: Tensor, neighbors: Tensor, state: dict[str, Tensor], num_lanes: int, sensor_range: float,
@@ -390,12 +382,12 @@ class Shield(Transform):
         if not piloted:
             # The policy did not run the pilot (e.g. random options from the action spec):
             # execute every option here.
-            control, new = self.pilot_control(tensordict, executed)
+            control, new = self.pilot.control(tensordict, executed)
             tensordict.set("action", control)
             for k in PILOT_STATE:
                 tensordict.set(("next", "pilot", k), new[k])
         elif intervened.any():
-            control, new = self.pilot_control(tensordict, executed)
+            control, new = self.pilot.control(tensordict, executed)
             tensordict.set("action", torch.where(intervened[:, None], control, tensordict.get("action")))
             for k in PILOT_STATE:
                 old = tensordict.get(("next", "pilot", k))
@@ -403,12 +395,6 @@ class Shield(Transform):
         tensordict.set(("next", "shield_intervened"), intervened)
         tensordict.set(("next", "executed_option"), executed)
         return tensordict
-
-    def pilot_control(self, tensordict: TensorDictBase, option: Tensor) -> tuple[Tensor, dict[str, Tensor]]:
-        """The pilot's control and next state for ``option`` from the state in ``tensordict``."""
-        p = self.pilot
-        return pilot_step(option, tensordict.get(("observation", "ego")), p.read_state(tensordict), p.num_lanes, p.dt,
-                          p.vehicle, p.options)
 
     # ------------------------------------------------------------ specs
     def transform_input_spec(self, input_spec):
