@@ -107,6 +107,24 @@ def _write_scenarios(folder: Path, prefix: str, scenarios: list[Scenario]) -> No
                                                             source="sadrl synthetic scenarios"))
 
 
+def _feasible_drafts(draw, count: int, stats: dict, check_start: bool = True) -> list[Scenario]:
+    """``count`` drafts from ``draw()``, the feasible ones kept; counts ``generated`` and ``infeasible``.
+
+    With ``check_start``, an ego that starts inside an unavoidable collision is infeasible too
+    (also counted as ``unavoidable_start``).
+    """
+    batch = [draw() for _ in range(count)]
+    stats["generated"] += len(batch)
+    feasible = [sc for sc in batch if not feasibility_problems(sc)]
+    stats["infeasible"] += len(batch) - len(feasible)
+    if feasible and check_start:
+        trapped = unavoidable_at_start(make_bank(feasible).validate())
+        stats["unavoidable_start"] += int(trapped.sum())
+        stats["infeasible"] += int(trapped.sum())
+        feasible = [sc for sc, t in zip(feasible, trapped.tolist()) if not t]
+    return feasible
+
+
 def _select(kind: str, n: int, gen: torch.Generator, config: SyntheticConfig, exclude_easy: bool,
             label: str, stream, min_reaction: float = MIN_REACTION) -> tuple[list[Scenario], dict]:
     """Generate until ``n`` scenarios pass; count what was dropped and why.
@@ -122,15 +140,7 @@ def _select(kind: str, n: int, gen: torch.Generator, config: SyntheticConfig, ex
         draw = (lambda: generate_naturalistic(gen)) if kind == "naturalistic" else (lambda: generate(kind, gen, config))
         # Critical drafts fail the checks about half the time; traffic drafts rarely do.
         size = (n - len(accepted) + 2) if kind == "naturalistic" else 2 * (n - len(accepted)) + 4
-        batch = [draw() for _ in range(min(64, size))]
-        stats["generated"] += len(batch)
-        feasible = [sc for sc in batch if not feasibility_problems(sc)]
-        stats["infeasible"] += len(batch) - len(feasible)
-        if feasible:  # an ego that starts inside an unavoidable collision is infeasible too
-            trapped = unavoidable_at_start(make_bank(feasible).validate())
-            stats["unavoidable_start"] += int(trapped.sum())
-            stats["infeasible"] += int(trapped.sum())
-            feasible = [sc for sc, t in zip(feasible, trapped.tolist()) if not t]
+        feasible = _feasible_drafts(draw, min(64, size), stats)
         if not feasible:
             continue
         if kind == "naturalistic":  # everyday traffic: kept when feasible, easy or not (counted)
@@ -168,10 +178,8 @@ def _select_easy(kind: str, n: int, gen: torch.Generator, label: str, stream) ->
     stats = {"generated": 0, "infeasible": 0, "not_easy": 0}
     t0 = time.perf_counter()
     while len(accepted) < n:
-        batch = [generate(kind, gen, MILD) for _ in range(min(64, 2 * (n - len(accepted)) + 4))]
-        stats["generated"] += len(batch)
-        feasible = [sc for sc in batch if not feasibility_problems(sc)]
-        stats["infeasible"] += len(batch) - len(feasible)
+        feasible = _feasible_drafts(lambda: generate(kind, gen, MILD), min(64, 2 * (n - len(accepted)) + 4), stats,
+                                    check_start=False)  # "maintain" solves the ones kept: their start is free
         if not feasible:
             continue
         codes = maintain_outcomes(make_bank(feasible).validate())
