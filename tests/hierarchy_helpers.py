@@ -1,12 +1,13 @@
 """Helpers for the hierarchy tests: drive a hierarchical env with a high-level policy."""
 
 import torch
+from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import step_mdp
 
 from sadrl.modules.hierarchy import hierarchical_policy, make_env
 
 
-class Schedule(torch.nn.Module):
+class Schedule(TensorDictModuleBase):
     """A high-level policy that plays ``options(step)`` (an int, or a ``(B,)`` tensor)."""
 
     def __init__(self, options):
@@ -22,20 +23,9 @@ class Schedule(torch.nn.Module):
 
 
 def drive(bank, options, steps, batch_size=1, stop_when_done=True, **env_kwargs):
-    """Run ``steps`` steps; returns the per-step tensordicts (input and ``"next"``) and the pilot."""
-    from tensordict.nn import TensorDictModuleBase
-
-    class _High(TensorDictModuleBase):
-        def __init__(self):
-            super().__init__()
-            self.sched = Schedule(options)
-            self.in_keys, self.out_keys = self.sched.in_keys, self.sched.out_keys
-
-        def forward(self, td):
-            return self.sched(td)
-
+    """Run ``steps`` steps; returns the per-step tensordicts (input and ``"next"``), the env and the pilot."""
     env, pilot = make_env(bank, batch_size=batch_size, **env_kwargs)
-    policy = hierarchical_policy(_High(), pilot)
+    policy = hierarchical_policy(Schedule(options), pilot)
     td = env.reset()
     out = []
     for _ in range(steps):
