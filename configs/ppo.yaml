@@ -15,6 +15,7 @@ hierarchy: true          # false: continuous control of the env, no pilot, no sh
 options:                 # what the options mean (sadrl.modules.options.OptionConfig)
   accelerations: [1.5, 0.0, -3.5, -8.0]  # accelerate, maintain, brake, hard brake [m/s^2]
   lane_change_duration: 4.0  # [s]
+  decision_period: 1.0   # [s] an option other than a lane change runs this long; 0.1 (one step): decide every step
 shield:                  # sadrl.modules.shield.ShieldConfig
   enabled: true          # false: the ablation without the shield
   min_gap: 5.0           # [m] gap kept ahead and behind in a target lane

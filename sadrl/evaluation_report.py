@@ -18,7 +18,7 @@ from sadrl.io import atomic_write_text
 
 __all__ = ["load_policy", "evaluate_sets", "markdown_table", "csv_text"]
 
-BASELINES = ("maintain", "random", "rule-based")
+BASELINES = ("maintain", "random", "random-per-step", "rule-based")
 
 
 def load_policy(spec: str, bank: ScenarioBank) -> tuple[TensorDictModuleBase, bool]:
@@ -33,6 +33,8 @@ def load_policy(spec: str, bank: ScenarioBank) -> tuple[TensorDictModuleBase, bo
         return maintain_policy(), True
     if spec == "random":
         return RandomOption(seed=0), True
+    if spec == "random-per-step":
+        return RandomOption(seed=0, per_step=True), True
     if spec == "rule-based":
         return RuleBasedDriver(), True
     if spec.endswith(".pt"):
@@ -70,10 +72,12 @@ def checkpoint_policy(path: str, bank: ScenarioBank) -> tuple[TensorDictModuleBa
         quantiles = int(network.get("quantiles", 1)) if state.get("algo") == "qrdqn" else 1
         policy = make_q_network(env, tuple(network["hidden"]), num_outputs_per_option=quantiles)
         policy.load_state_dict(state["qnet"])
-        return policy, True
-    actor = make_option_actor(env, tuple(network["hidden"]))
-    actor.load_state_dict(state["actor"])
-    return actor, True
+    else:
+        policy = make_option_actor(env, tuple(network["hidden"]))
+        policy.load_state_dict(state["actor"])
+    # It decides as it was trained to (checkpoints from before options held decided at every step).
+    policy.decision_period = float(config.get("options", {}).get("decision_period", 0.0))
+    return policy, True
 
 
 def evaluate_sets(policies: list[str], banks: dict[str, ScenarioBank]) -> list[dict]:

@@ -8,7 +8,9 @@ from sadrl.modules.hierarchy import hierarchical_policy, make_env
 
 
 class Schedule(TensorDictModuleBase):
-    """A high-level policy that plays ``options(step)`` (an int, or a ``(B,)`` tensor)."""
+    """A high-level policy that plays ``options(step)`` (an int, or a ``(B,)`` tensor) at every step."""
+
+    decision_period = 0.0  # every step: the schedule, not the decision rule, says when options change
 
     def __init__(self, options):
         super().__init__()

@@ -54,14 +54,20 @@ def maintain_policy() -> ConstantOption:
 class RandomOption(TensorDictModuleBase):
     """Uniform over the options the ``"action_mask"`` allows (over all twelve without one).
 
+    Behind :func:`~sadrl.modules.hierarchy.hierarchical_policy` its draw counts at each
+    decision, like a learned actor's (the paper's untrained stochastic policy);
+    ``per_step=True`` draws anew at every simulator step (``decision_period = 0``).
+
     Args:
         seed: seed of its own generator (on the first input's device).
         respect_mask: if False, uniform over all twelve options (a policy that ignores the shield).
+        per_step: decide at every step instead of at the configured decisions.
     """
 
-    def __init__(self, seed: int = 0, respect_mask: bool = True, out_key: str = "option"):
+    def __init__(self, seed: int = 0, respect_mask: bool = True, out_key: str = "option", per_step: bool = False):
         super().__init__()
         self.seed, self.respect_mask = int(seed), respect_mask
+        self.decision_period = 0.0 if per_step else None
         self.in_keys, self.out_keys = [("observation", "ego"), "action_mask"], [out_key]
         self._gen: torch.Generator | None = None
 
@@ -153,6 +159,8 @@ def rule_based_option(ego: Tensor, neighbors: Tensor, mask: Tensor | None, senso
 class RuleBasedDriver(TensorDictModuleBase):
     """:func:`rule_based_option` as a ``TensorDictModule`` (reads the observation and the mask).
 
+    A reactive driver: it decides at every simulator step (``decision_period = 0``).
+
     Args:
         sensor_range: the environment's sensor range [m] (``env.config.sensor_range``).
         config: thresholds.
@@ -161,6 +169,7 @@ class RuleBasedDriver(TensorDictModuleBase):
     def __init__(self, sensor_range: float = 100.0, config: RuleConfig | None = None, out_key: str = "option"):
         super().__init__()
         self.sensor_range, self.config = float(sensor_range), config or RuleConfig()
+        self.decision_period = 0.0
         self.in_keys = [("observation", "ego"), ("observation", "neighbors"), "action_mask"]
         self.out_keys = [out_key]
 

@@ -53,6 +53,10 @@ class OptionConfig:
         lateral_damping: their damping ratio.
         steering_time_constant: time constant of the steering-angle servo [s] (at least one
             time step is used).
+        decision_period: how long an option other than a lane change runs before the
+            high-level policy decides again [s]; a lane change runs until it ends. One
+            simulator step or less decides at every step
+            (:mod:`sadrl.modules.decisions`).
     """
 
     accelerations: tuple[float, float, float, float] = (1.5, 0.0, -3.5, -8.0)
@@ -60,6 +64,7 @@ class OptionConfig:
     lateral_frequency: float = 1.5
     lateral_damping: float = 0.9
     steering_time_constant: float = 0.1
+    decision_period: float = 1.0
 
     def __post_init__(self):
         if len(self.accelerations) != len(LONGITUDINAL):
@@ -67,3 +72,5 @@ class OptionConfig:
         for name in ("lane_change_duration", "lateral_frequency", "lateral_damping", "steering_time_constant"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"OptionConfig.{name}: must be positive, got {getattr(self, name)}")
+        if not 0 <= self.decision_period < float("inf"):
+            raise ValueError(f"OptionConfig.decision_period: must be finite and >= 0, got {self.decision_period}")

@@ -21,7 +21,7 @@ from sadrl.io import STDOUT, atomic_write_bytes
 #: The trainers' YAML configs (``sadrl/configs`` links to the repository's top-level ``configs/``; wheels carry them).
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
-__all__ = ["CONFIGS", "RunSetup", "TrainingLoop", "setup", "entry_point", "check_keys", "scenario_banks", "make_logger", "EpisodeStats", "Monitor", "save_checkpoint",
+__all__ = ["CONFIGS", "policy_statistics", "RunSetup", "TrainingLoop", "setup", "entry_point", "check_keys", "scenario_banks", "make_logger", "EpisodeStats", "Monitor", "save_checkpoint",
            "load_checkpoint", "CheckpointError"]
 
 
@@ -96,6 +96,19 @@ def make_logger(cfg: DictConfig, name: str):
     raise ValueError(f"config: logger.backend must be wandb, csv or none, got {backend!r}")
 
 
+@torch.no_grad()
+def policy_statistics(actor, decisions: TensorDictBase) -> dict[str, float]:
+    """How decided the option actor is on a batch of its ``decisions``: the sampling
+    distribution's mean entropy [nats] and the share of decisions where the sampled option is
+    not the greedy one."""
+    if decisions.numel() == 0:
+        return {}
+    dist = actor.get_dist(decisions.clone(False))
+    greedy = dist.deterministic_sample.reshape(-1)
+    return {"train/policy_entropy": float(dist.entropy().mean()),
+            "train/share_sampled_not_greedy": float((greedy != decisions.get("option").reshape(-1)).float().mean())}
+
+
 class EpisodeStats:
     """Moving averages over the last ``window`` finished training episodes."""
 
@@ -103,6 +116,8 @@ class EpisodeStats:
         self.codes = collections.deque(maxlen=window)
         self.lengths = collections.deque(maxlen=window)
         self.interventions = collections.deque(maxlen=window)
+        self.decisions = collections.deque(maxlen=window)
+        self._open: torch.Tensor | None = None  # decisions so far in each sub-env's running episode
         self.episodes = 0
 
     def update(self, batch: TensorDictBase) -> None:
@@ -113,6 +128,15 @@ class EpisodeStats:
         self.lengths.extend((nxt["state", "t"][done]).tolist())
         if "shield_interventions" in nxt.keys():
             self.interventions.extend(nxt["shield_interventions"][done].tolist())
+        if "decision" in batch.keys():
+            decision = batch["decision"].reshape(-1, done.shape[-1]).long()
+            ends = done.reshape(decision.shape)
+            if self._open is None or self._open.shape[0] != decision.shape[0]:
+                self._open = torch.zeros(decision.shape[0], dtype=torch.long, device=decision.device)
+            for t in range(decision.shape[-1]):
+                self._open += decision[:, t]
+                self.decisions.extend(self._open[ends[:, t]].tolist())
+                self._open[ends[:, t]] = 0
         self.episodes += int(done.sum())
 
     def summary(self) -> dict[str, float]:
@@ -123,6 +147,8 @@ class EpisodeStats:
         out["train/episode_length"] = float(torch.tensor(list(self.lengths), dtype=torch.float).mean())
         if self.interventions:
             out["train/shield_interventions"] = float(torch.tensor(list(self.interventions), dtype=torch.float).mean())
+        if self.decisions:
+            out["train/decisions_per_episode"] = float(torch.tensor(list(self.decisions), dtype=torch.float).mean())
         out["train/episodes"] = self.episodes
         return out
 
@@ -151,11 +177,17 @@ class RunSetup:
     hierarchical: bool = True
 
     def evaluate_test(self, policy, cfg: DictConfig) -> dict:
-        """The test split's figures (``share/goal_reached`` is G) for ``policy``, with the run's options and shield."""
+        """The test split's figures for ``policy``, with the run's options and shield: greedy
+        (``share/goal_reached`` is G) and, under ``sampled/``, with the policy sampling."""
         from sadrl.evaluate import evaluate
 
-        return evaluate(policy, self.test_bank, batch_size=int(cfg.env.batch_size), device=cfg.device,
-                        options=self.options, shield=self.shield, hierarchical=self.hierarchical).summary()
+        out = {}
+        for prefix, deterministic in (("", True), ("sampled/", False)):
+            result = evaluate(policy, self.test_bank, batch_size=int(cfg.env.batch_size), device=cfg.device,
+                              options=self.options, shield=self.shield, hierarchical=self.hierarchical,
+                              deterministic=deterministic)
+            out.update({f"{prefix}{k}": v for k, v in result.summary().items()})
+        return out
 
     def loop(self, cfg: DictConfig, algo: str, policy, eval_policy, state) -> "TrainingLoop":
         """The logger, collector, checkpoints and monitor around a trainer's update (:class:`TrainingLoop`).
@@ -182,7 +214,8 @@ def setup(cfg: DictConfig, algo: str) -> RunSetup:
     frames = int(resume["frames"]) if resume else 0
     train_bank, test_bank = scenario_banks(cfg.scenarios)
     options = OptionConfig(accelerations=tuple(float(a) for a in cfg.options.accelerations),
-                           lane_change_duration=float(cfg.options.lane_change_duration))
+                           lane_change_duration=float(cfg.options.lane_change_duration),
+                           decision_period=float(cfg.options.decision_period))
     shield = ShieldConfig(**{k: (bool(v) if k == "enabled" else float(v)) for k, v in cfg.shield.items()})
     env_config, seed = HighwayConfig(compile=bool(cfg.env.compile)), int(cfg.seed) + frames
     hierarchical = bool(cfg.get("hierarchy", True))

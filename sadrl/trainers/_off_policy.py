@@ -3,8 +3,9 @@
 :func:`train` reads top to bottom: scenarios, env, the Q-network (masked greedy over the options)
 and its epsilon-greedy explorer, the loss (TorchRL's ``DQNLoss``, or :class:`QRDQNLoss`) with a
 soft target update, the replay buffer, optimiser, logger and collector; then the loop: each
-collected batch goes into the buffer, and once ``buffer.learn_start`` frames are in it,
-``loss.updates_per_batch`` gradient steps on sampled minibatches follow.
+collected batch goes into the buffer as transitions from one decision to the next (rewards of
+the option's steps discounted, ``gamma ** k`` on the bootstrap), and once ``buffer.learn_start``
+frames are in it, ``loss.updates_per_batch`` gradient steps on sampled minibatches follow.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from sadrl.modules.hierarchy import hierarchical_policy
 from sadrl.modules.networks import make_q_network, option_spec
 from sadrl.trainers._common import setup
 from sadrl.trainers.losses import QRDQNLoss
+from sadrl.trainers.returns import decision_transitions
 
 
 def train(cfg: DictConfig, algo: str = "dqn") -> dict:
@@ -56,7 +58,7 @@ def train(cfg: DictConfig, algo: str = "dqn") -> dict:
     learn_start, seen = int(cfg.buffer.learn_start), 0
     scalars: dict = {}
     for batch in loop.batches():
-        buffer.extend(batch.reshape(-1))
+        buffer.extend(decision_transitions(batch, float(cfg.loss.gamma)))
         explore.step(batch.numel())
         seen += batch.numel()
         if seen >= learn_start:  # after a resume the buffer fills again first

@@ -3,6 +3,8 @@
 :func:`train` reads top to bottom: scenarios, env, networks, GAE and loss, optimiser, logger,
 collector, then the loop with the update, logging, evaluation on the test split and checkpoints.
 A2C makes one gradient step per batch; PPO ``loss.epochs`` passes over shuffled minibatches.
+Both learn from the decision steps of a batch only, with advantages over decisions
+(:func:`sadrl.trainers.returns.decision_advantages`).
 """
 
 from __future__ import annotations
@@ -10,11 +12,11 @@ from __future__ import annotations
 import torch
 from omegaconf import DictConfig
 from torchrl.objectives import A2CLoss, ClipPPOLoss
-from torchrl.objectives.value import GAE
 
 from sadrl.modules.hierarchy import hierarchical_policy
 from sadrl.modules.networks import make_continuous_actor, make_option_actor, make_value_network
-from sadrl.trainers._common import setup
+from sadrl.trainers._common import policy_statistics, setup
+from sadrl.trainers.returns import decision_advantages
 
 
 def train(cfg: DictConfig, algo: str = "a2c") -> dict:
@@ -22,11 +24,10 @@ def train(cfg: DictConfig, algo: str = "a2c") -> dict:
     run = setup(cfg, algo)
     resume, frames, env, pilot = run.resume, run.frames, run.env, run.pilot
 
-    # Networks from the env's specs, GAE, the loss and the optimiser.
+    # Networks from the env's specs, the loss and the optimiser.
     hidden = tuple(cfg.network.hidden)
     make_actor = make_option_actor if run.hierarchical else make_continuous_actor
     actor, critic = make_actor(env, hidden).to(env.device), make_value_network(env, hidden).to(env.device)
-    gae = GAE(gamma=cfg.loss.gamma, lmbda=cfg.loss.gae_lambda, value_network=critic, average_gae=False)
     if algo == "ppo":
         loss = ClipPPOLoss(actor, critic, clip_epsilon=cfg.loss.clip_epsilon, entropy_coeff=cfg.loss.entropy_coeff,
                            critic_coeff=cfg.loss.critic_coeff)
@@ -45,11 +46,12 @@ def train(cfg: DictConfig, algo: str = "a2c") -> dict:
     loop = run.loop(cfg, algo, policy, actor, lambda: {
         "actor": actor.state_dict(), "critic": critic.state_dict(), "optim": optim.state_dict()})
     for batch in loop.batches():
-        # The update: advantages, then clipped gradient steps on the loss (A2C: one on the whole
-        # batch; PPO: epochs over shuffled minibatches).
-        with torch.no_grad():
-            gae(batch)
+        # The update: advantages over decisions, then clipped gradient steps on the loss at the
+        # decision steps (A2C: one on all of them; PPO: epochs over shuffled minibatches).
+        decision_advantages(batch, critic, float(cfg.loss.gamma), float(cfg.loss.gae_lambda))
         flat = batch.reshape(-1)
+        if "decision" in flat.keys():
+            flat = flat[flat["decision"]]
         epochs, size = (int(cfg.loss.epochs), int(cfg.loss.minibatch_size)) if algo == "ppo" else (1, flat.numel())
         for _ in range(epochs):
             for idx in torch.randperm(flat.numel(), device=flat.device).split(size):
@@ -62,5 +64,8 @@ def train(cfg: DictConfig, algo: str = "a2c") -> dict:
         loop.collector.update_policy_weights_()
         frames += batch.numel()
         losses = {f"train/{k}": v.item() for k, v in out.detach().items() if k.startswith("loss_")}
-        loop.after_update(batch, frames, {**losses, "train/grad_norm": float(grad_norm)})
+        scalars = {**losses, "train/grad_norm": float(grad_norm), "train/decisions": flat.numel()}
+        if run.hierarchical:
+            scalars.update(policy_statistics(actor, flat))
+        loop.after_update(batch, frames, scalars)
     return loop.finish(frames)

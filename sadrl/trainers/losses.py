@@ -96,6 +96,9 @@ class QRDQNLoss(LossModule):
             next_theta = self._taken(nxt.get(keys.quantiles), nxt.get(keys.action))
             reward = td.get(("next", keys.reward)).reshape(-1, 1).to(theta.dtype)
             terminated = td.get(("next", keys.terminated), default=td.get(("next", keys.done))).reshape(-1, 1)
-            target = reward + self.gamma * (~terminated).to(theta.dtype) * next_theta
+            # Options that ran k steps discount by gamma ** k (``"steps_to_next_obs"``, 1 where absent).
+            steps = td.get("steps_to_next_obs", None)
+            discount = self.gamma if steps is None else self.gamma ** steps.reshape(-1, 1).to(theta.dtype)
+            target = reward + discount * (~terminated).to(theta.dtype) * next_theta
         loss = quantile_huber_loss(theta, target, self.kappa)
         return TensorDict({"loss": loss.mean(), "td_error": (target.mean(-1) - theta.mean(-1)).abs().mean().detach()})
