@@ -18,7 +18,7 @@ from sadrl.io import atomic_write_text
 
 __all__ = ["load_policy", "evaluate_sets", "markdown_table", "csv_text"]
 
-BASELINES = ("maintain", "random", "random-per-step", "rule-based")
+BASELINES = ("maintain", "random", "random-per-step", "untrained", "rule-based")
 
 
 def load_policy(spec: str, bank: ScenarioBank) -> tuple[TensorDictModuleBase, bool]:
@@ -27,7 +27,7 @@ def load_policy(spec: str, bank: ScenarioBank) -> tuple[TensorDictModuleBase, bo
 
     ``module:attribute`` names a ``TensorDictModule`` or a function of no arguments that returns one.
     """
-    from sadrl.modules.baselines import RandomOption, RuleBasedDriver, maintain_policy
+    from sadrl.modules.baselines import RandomOption, RuleBasedDriver, maintain_policy, untrained_actor
 
     if spec == "maintain":
         return maintain_policy(), True
@@ -35,6 +35,10 @@ def load_policy(spec: str, bank: ScenarioBank) -> tuple[TensorDictModuleBase, bo
         return RandomOption(seed=0), True
     if spec == "random-per-step":
         return RandomOption(seed=0, per_step=True), True
+    if spec == "untrained":
+        from sadrl.modules.hierarchy import make_env
+
+        return untrained_actor(make_env(bank, batch_size=1)[0]), True
     if spec == "rule-based":
         return RuleBasedDriver(), True
     if spec.endswith(".pt"):

@@ -25,6 +25,38 @@ def test_a2c_smoke_run_logs_and_checkpoints(tmp_path):
     assert list((tmp_path / "runs").rglob("*.csv"))
 
 
+def test_on_policy_losses_learn_from_decision_steps_only(tmp_path):
+    # Options held for 1 s: a PPO minibatch step per 10 decisions, far fewer than the frames would give.
+    cfg = config(tmp_path, "collector.total_frames=640", "logger.backend=none", "loss.minibatch_size=10",
+                 "loss.epochs=1", "options.decision_period=1.0", name="ppo")
+    last = train(cfg, "ppo")
+    decisions = last["train/decisions"]
+    assert 16 <= decisions < 320 / 3  # at least each sub-env's first step; far fewer than the frames
+    state = load_checkpoint(tmp_path / "a2c.pt")
+    steps = {int(v["step"]) for v in state["optim"]["state"].values()}
+    assert steps.pop() < 2 * (320 // 10)
+    assert 0.0 <= last["train/share_sampled_not_greedy"] <= 1.0 and last["train/policy_entropy"] > 0
+
+
+def test_episode_statistics_count_decisions_per_episode_across_batches():
+    from tensordict import TensorDict
+
+    from sadrl.trainers._common import EpisodeStats
+
+    def batch(decision, done):
+        decision, done = torch.tensor(decision, dtype=torch.bool), torch.tensor(done, dtype=torch.bool)
+        nxt = TensorDict({"done": done[..., None], "termination": done.long(), "state": {"t": torch.ones_like(done,
+                          dtype=torch.long)}}, batch_size=done.shape)
+        return TensorDict({"decision": decision, "next": nxt}, batch_size=done.shape)
+
+    stats = EpisodeStats()
+    # Sub-env 0: an episode of 3 decisions over two batches, then one of 1; sub-env 1: one of 2.
+    stats.update(batch([[1, 0, 1], [1, 1, 0]], [[0, 0, 0], [0, 0, 1]]))
+    stats.update(batch([[0, 1, 1], [1, 0, 0]], [[0, 1, 1], [0, 0, 0]]))
+    assert sorted(stats.decisions) == [1, 2, 3]
+    assert stats.summary()["train/decisions_per_episode"] == pytest.approx(2.0)
+
+
 def test_wandb_runs_offline_without_a_login(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("WANDB_MODE", "offline")
     monkeypatch.delenv("WANDB_API_KEY", raising=False)
@@ -36,8 +68,9 @@ def test_wandb_runs_offline_without_a_login(tmp_path, monkeypatch, capsys):
 
 
 def test_ppo_smoke_run_takes_several_minibatch_steps(tmp_path):
+    # A decision at every step (one-step period), so that every frame is a sample.
     cfg = config(tmp_path, "collector.total_frames=640", "logger.backend=none", "loss.minibatch_size=80",
-                 "loss.epochs=2", name="ppo")
+                 "loss.epochs=2", "options.decision_period=0.1", name="ppo")
     last = train(cfg, "ppo")
     state = load_checkpoint(tmp_path / "a2c.pt")  # checkpoint.path is overridden to the same file
     assert last["frames"] == 640 and state["algo"] == "ppo"
@@ -126,8 +159,9 @@ def test_missing_or_corrupt_checkpoints_give_clear_errors(tmp_path):
 
 @pytest.mark.slow
 def test_a2c_learns_a_type_a_scenario_that_maintain_and_random_fail(tmp_path):
-    """One type A scenario: maintain collides, random options never reach the goal (20 seeds);
-    A2C's greedy policy reaches it after 320,000 frames (seen: from about 220,000 on)."""
+    """One type A scenario: maintain collides, random options drawn at every step never reach the
+    goal (20 seeds; drawn at each decision they do in 12 of 20); A2C's greedy policy reaches it
+    after 320,000 frames."""
     from sadrl.evaluate import evaluate
     from sadrl.modules.baselines import RandomOption, maintain_policy
     from sadrl.scenarios.datasets import build_synthetic_set, load_set
@@ -135,7 +169,7 @@ def test_a2c_learns_a_type_a_scenario_that_maintain_and_random_fail(tmp_path):
     build_synthetic_set(tmp_path / "one", {"A": (1, 1)}, seed=0, stream=None)
     bank = load_set(tmp_path / "one", "train")
     assert evaluate(maintain_policy(), bank).counts["collision"] == 1
-    assert all(evaluate(RandomOption(seed=s), bank).goal_rate == 0.0 for s in range(20))
+    assert all(evaluate(RandomOption(seed=s, per_step=True), bank).goal_rate == 0.0 for s in range(20))
     last = train(config(tmp_path, f"scenarios.source={tmp_path / 'one'}", "scenarios.test_split=train",
                         "logger.backend=none", "env.batch_size=128", "collector.frames_per_batch=2048",
                         "collector.total_frames=320000", "eval.interval_frames=1000000",

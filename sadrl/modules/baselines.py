@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torch import Tensor
 
 from sadrl.envs import observation as ob
@@ -21,7 +22,7 @@ from sadrl.modules.options import (
 )
 from sadrl.modules.shield import safest_allowed
 
-__all__ = ["ConstantOption", "maintain_policy", "RandomOption", "RuleConfig", "RuleBasedDriver", "rule_based_option"]
+__all__ = ["ConstantOption", "maintain_policy", "RandomOption", "Sampled", "untrained_actor", "RuleConfig", "RuleBasedDriver", "rule_based_option"]
 
 _EGO = {name: i for i, name in enumerate(ob.EGO_FEATURES)}
 _SLOT = {name: i for i, name in enumerate(ob.NEIGHBOR_SLOTS)}
@@ -80,6 +81,28 @@ class RandomOption(TensorDictModuleBase):
         flat = weights.reshape(-1, NUM_OPTIONS)
         option = torch.multinomial(flat, 1, generator=self._gen)[:, 0]
         return tensordict.set(self.out_keys[0], option.reshape(shape))
+
+
+class Sampled(TensorDictModuleBase):
+    """Runs a stochastic ``module`` in its sampling mode, whatever mode its caller asks for."""
+
+    def __init__(self, module: TensorDictModuleBase):
+        super().__init__()
+        self.module = module
+        self.in_keys, self.out_keys = list(module.in_keys), list(module.out_keys)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        with set_exploration_type(ExplorationType.RANDOM):
+            return self.module(tensordict)
+
+
+def untrained_actor(env, hidden: tuple[int, ...] = (64, 64), seed: int = 0) -> Sampled:
+    """The option actor as initialised for training (seeded), sampling: the learner before it learns."""
+    from sadrl.modules.networks import make_option_actor
+
+    with torch.random.fork_rng():
+        torch.manual_seed(seed)
+        return Sampled(make_option_actor(env, hidden))
 
 
 @dataclass(frozen=True)
