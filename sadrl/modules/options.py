@@ -53,6 +53,14 @@ class OptionConfig:
         lateral_damping: their damping ratio.
         steering_time_constant: time constant of the steering-angle servo [s] (at least one
             time step is used).
+        lane_change_speed: below this speed a lane change's profile runs over the distance
+            it covers in ``lane_change_duration`` at this speed, not in that time [m/s].
+        stop_speed: below this speed the profile slows down further, with the cube of the
+            speed, so that it stops when the car stops and the heading it asks for falls to 0
+            with the square of the speed [m/s] (see :func:`~sadrl.modules.pilot.lane_change_rate`).
+        lateral_speed: below this speed the lateral controller's gains are fixed per metre
+            travelled instead of per second (so the steering it asks for stays bounded as the
+            car stops) [m/s].
     """
 
     accelerations: tuple[float, float, float, float] = (1.5, 0.0, -3.5, -8.0)
@@ -60,10 +68,17 @@ class OptionConfig:
     lateral_frequency: float = 1.5
     lateral_damping: float = 0.9
     steering_time_constant: float = 0.1
+    lane_change_speed: float = 15.0
+    stop_speed: float = 8.0
+    lateral_speed: float = 5.0
 
     def __post_init__(self):
         if len(self.accelerations) != len(LONGITUDINAL):
             raise ValueError(f"OptionConfig.accelerations: need {len(LONGITUDINAL)} values, got {self.accelerations}")
-        for name in ("lane_change_duration", "lateral_frequency", "lateral_damping", "steering_time_constant"):
+        for name in ("lane_change_duration", "lateral_frequency", "lateral_damping", "steering_time_constant",
+                     "lane_change_speed", "stop_speed", "lateral_speed"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"OptionConfig.{name}: must be positive, got {getattr(self, name)}")
+        if self.stop_speed > self.lane_change_speed:
+            raise ValueError(f"OptionConfig.stop_speed: must not exceed lane_change_speed ({self.lane_change_speed}), "
+                             f"got {self.stop_speed}")

@@ -31,7 +31,7 @@ from sadrl.envs import observation as ob
 from sadrl.envs.dynamics import VEHICLE_TYPE_2, VehicleParams
 from sadrl.modules.options import CHANGE_LEFT, CHANGE_RIGHT, KEEP_LANE, OptionConfig, split_option
 
-__all__ = ["PILOT_STATE", "Pilot", "pilot_step", "abort_lane_change", "pilot_state_spec", "pilot_primer",
+__all__ = ["PILOT_STATE", "Pilot", "pilot_step", "abort_lane_change", "lane_change_rate", "pilot_state_spec", "pilot_primer",
            "smooth_step"]
 
 #: The maneuver state, each ``(B,)``.
@@ -42,6 +42,7 @@ PILOT_STATE = (
     "offset0",  # float: lateral offset from the target lane's centre at the start [m], positive left
 )
 _EGO = {name: i for i, name in enumerate(ob.EGO_FEATURES)}
+STOP_DISTANCE = 1.0  # [m]
 
 
 def pilot_state_spec(batch_shape: torch.Size | tuple = (), device: torch.device | str | None = None) -> Composite:
@@ -64,6 +65,27 @@ def smooth_step(tau: Tensor) -> tuple[Tensor, Tensor, Tensor]:
     """The smooth step ``10 t^3 - 15 t^4 + 6 t^5`` and its first two derivatives in ``t``."""
     t2 = tau * tau
     return (t2 * tau * (10 - 15 * tau + 6 * t2), t2 * (30 - 60 * tau + 30 * t2), tau * (60 - 180 * tau + 120 * t2))
+
+
+def lane_change_rate(v: Tensor, options: OptionConfig) -> tuple[Tensor, Tensor, Tensor]:
+    """How fast a lane change's profile runs at speed ``v`` ``(B,)`` [m/s], in profile seconds per second.
+
+    1 from ``options.lane_change_speed`` up (the profile takes ``lane_change_duration``
+    seconds); below it ``v / lane_change_speed`` (the profile runs over the distance it covers
+    at that speed); below ``options.stop_speed`` that times ``(v / stop_speed)^2`` (the
+    profile's heading, ``rate / v``, falls with the square of the speed, so that braking to a
+    stop at a constant deceleration asks for a constant curvature).
+
+    Returns:
+        ``(rate, rate / v, d rate / d v)``, each ``(B,)``, finite at ``v = 0``.
+    """
+    fast = v >= options.lane_change_speed
+    low = (v / options.stop_speed).clamp(0.0, 1.0)
+    low = low * low
+    per_speed = torch.where(fast, 1 / v.clamp_min(options.lane_change_speed), low / options.lane_change_speed)
+    rate = torch.where(fast, 1.0, v * per_speed)
+    rate_dv = torch.where(fast, 0.0, torch.where(v < options.stop_speed, 3 * low, 1.0) / options.lane_change_speed)
+    return rate, per_speed, rate_dv
 
 
 def _lane_frame(ego: Tensor, num_lanes: int) -> dict[str, Tensor]:
@@ -112,43 +134,58 @@ def pilot_step(
     elapsed = torch.where(start, 0.0, elapsed)
     offset0 = torch.where(start, f["d"] + (target - f["lane"]).to(f["d"].dtype) * f["width"], offset0)
     active = direction != 0
-    # Lateral error from the reference: the target lane's centre, or the own lane's.
-    e = torch.where(active, f["d"] + (target - f["lane"]).to(f["d"].dtype) * f["width"], f["d"])
-    T = options.lane_change_duration
-    # The profile's feed-forward looks ahead by the steering servo's lag.
-    tau = (elapsed / T).clamp(0.0, 1.0)
-    tau_ff = ((elapsed + max(options.steering_time_constant, dt)) / T).clamp(0.0, 1.0)
-    p, dp_now, _ = smooth_step(tau)
-    _, dp, ddp = smooth_step(tau_ff)
-    zero = torch.zeros_like(e)
-    e_ref = torch.where(active, offset0 * (1 - p), zero)
-    de_ref = torch.where(active, -offset0 * dp_now / T, zero)
-    dde_ref = torch.where(active, -offset0 * ddp / (T * T), zero)
-    v = f["v"].clamp_min(1.0)
-    # The observed offset is the box centre's, ``b`` ahead of the rear axle: it also moves
-    # sideways as the car yaws.
-    yaw_rate = f["v"] * torch.tan(f["delta"]) / vehicle.wheelbase
-    de = f["v"] * torch.sin(f["heading"]) + vehicle.b * yaw_rate * torch.cos(f["heading"])
-    w, z = options.lateral_frequency, options.lateral_damping
-    dde = dde_ref + 2 * z * w * (de_ref - de) + w * w * (e_ref - e)
-    kappa = f["curvature"] + dde / (v * v * torch.cos(f["heading"]).clamp_min(0.5))
-    delta_des = torch.atan(vehicle.wheelbase * kappa).clamp(vehicle.steer_min, vehicle.steer_max)
-    rate = (delta_des - f["delta"]) / max(options.steering_time_constant, dt)
-    rate = torch.minimum(torch.maximum(rate, (vehicle.steer_min - f["delta"]) / dt), (vehicle.steer_max - f["delta"]) / dt)
-    rate = rate.clamp(vehicle.steer_rate_min, vehicle.steer_rate_max)
     # Longitudinal: the part's acceleration within the engine's and the speed's limits.
-    accel = torch.tensor(options.accelerations, dtype=e.dtype, device=e.device)[lon]
     speed = f["v"]
+    accel = torch.tensor(options.accelerations, dtype=speed.dtype, device=speed.device)[lon]
     a_hi = torch.minimum(vehicle.a_max * (vehicle.v_switch / speed.clamp_min(1e-3)).clamp_max(1.0),
                          (vehicle.v_max - speed) / dt).clamp_min(0.0)
     a_lo = torch.maximum(torch.full_like(speed, -vehicle.a_max), -speed.clamp_min(0.0) / dt)
     accel = torch.minimum(torch.maximum(accel, a_lo), a_hi)
-    # The lane change ends when its time is up.
-    elapsed = torch.where(active, elapsed + dt, 0.0)
+    # Lateral error from the reference: the target lane's centre, or the own lane's.
+    e = torch.where(active, f["d"] + (target - f["lane"]).to(f["d"].dtype) * f["width"], f["d"])
+    T = options.lane_change_duration
+    # The profile runs at ``rate`` profile seconds per second (``elapsed`` is the profile's
+    # time); the feed-forward looks ahead by the steering servo's lag.
+    v = speed.clamp_min(0.0)
+    rate, per_speed, rate_dv = lane_change_rate(v, options)
+    rate_dot = rate_dv * accel
+    tau = (elapsed / T).clamp(0.0, 1.0)
+    tau_ff = ((elapsed + max(options.steering_time_constant, dt) * rate) / T).clamp(0.0, 1.0)
+    p, dp_now, _ = smooth_step(tau)
+    _, dp, ddp = smooth_step(tau_ff)
+    zero = torch.zeros_like(e)
+    e_ref = torch.where(active, offset0 * (1 - p), zero)
+    de_ref = torch.where(active, -offset0 * dp_now * rate / T, zero)
+    dde_ref = torch.where(active, -offset0 * (ddp * (rate * rate) / (T * T) + dp * rate_dot / T), zero)
+    heading_ref = torch.where(active, -offset0 * dp_now * per_speed / T, zero)  # de_ref / v, finite at v = 0
+    # Below ``lateral_speed`` the gains are per metre (the frequency in time falls with the
+    # speed): every term below is then of order v^2 and the curvature stays bounded as v -> 0.
+    w = options.lateral_frequency * (v / options.lateral_speed).clamp_max(1.0)
+    z = options.lateral_damping
+    # The observed offset is the box centre's, ``b`` ahead of the rear axle: it also moves
+    # sideways as the car yaws.
+    yaw_rate = f["v"] * torch.tan(f["delta"]) / vehicle.wheelbase
+    de = f["v"] * torch.sin(f["heading"]) + vehicle.b * yaw_rate * torch.cos(f["heading"])
+    dde = dde_ref + 2 * z * w * (de_ref - de) + w * w * (e_ref - e)
+    v = f["v"].clamp_min(1e-3)
+    kappa = f["curvature"] + dde / (v * v * torch.cos(f["heading"]).clamp_min(0.5))
+    # Braking to a stop within d = v^2 / 2|a|: the heading error's gain is at least 1/d per
+    # metre (1/STOP_DISTANCE at most), so that the heading is aligned when the car stops.
+    gain = 2 * z * options.lateral_frequency / v.clamp_min(options.lateral_speed)
+    stop_gain = 1 / torch.maximum(v * v / (2 * accel.abs()).clamp_min(1e-6), torch.full_like(v, STOP_DISTANCE))
+    extra = torch.where(accel < 0, (stop_gain - gain).clamp_min(0.0), 0.0)
+    kappa = kappa + extra * (heading_ref - f["heading"])
+    delta_des = torch.atan(vehicle.wheelbase * kappa).clamp(vehicle.steer_min, vehicle.steer_max)
+    steer = (delta_des - f["delta"]) / max(options.steering_time_constant, dt)
+    steer = torch.minimum(torch.maximum(steer, (vehicle.steer_min - f["delta"]) / dt),
+                          (vehicle.steer_max - f["delta"]) / dt)
+    steer = steer.clamp(vehicle.steer_rate_min, vehicle.steer_rate_max)
+    # The lane change ends when its profile's time is up.
+    elapsed = torch.where(active, elapsed + dt * rate, 0.0)
     done = active & (elapsed >= T - 1e-4)
     new = dict(direction=torch.where(done, 0, direction), target=torch.where(active & ~done, target, 0),
                elapsed=torch.where(done, 0.0, elapsed), offset0=torch.where(active & ~done, offset0, 0.0))
-    return torch.stack((rate, accel), dim=-1), new
+    return torch.stack((steer, accel), dim=-1), new
 
 
 def abort_lane_change(ego: Tensor, state: dict[str, Tensor], num_lanes: int, abort: Tensor) -> dict[str, Tensor]:
