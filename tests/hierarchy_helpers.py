@@ -22,9 +22,14 @@ class Schedule(TensorDictModuleBase):
         return td
 
 
-def drive(bank, options, steps, batch_size=1, stop_when_done=True, **env_kwargs):
-    """Run ``steps`` steps; returns the per-step tensordicts (input and ``"next"``), the env and the pilot."""
+def drive(bank, options, steps, batch_size=1, stop_when_done=True, scenarios=None, **env_kwargs):
+    """Run ``steps`` steps; returns the per-step tensordicts (input and ``"next"``), the env and the pilot.
+
+    ``scenarios``: sub-env ``i`` plays scenario ``scenarios[i]`` of the bank (default: drawn).
+    """
     env, pilot = make_env(bank, batch_size=batch_size, **env_kwargs)
+    if scenarios is not None:
+        env.base_env.fix_scenarios(scenarios)
     policy = hierarchical_policy(Schedule(options), pilot)
     td = env.reset()
     out = []

@@ -6,8 +6,9 @@ import pytest
 import torch
 
 from .hierarchy_helpers import drive
-from .scenarios import LANE, bank, free_road_goal
-from sadrl.envs.builders import Scenario, arc_road
+from .scenarios import LANE, bank, free_road_goal, lane_y
+from sadrl.envs.builders import Scenario, arc_road, straight_road
+from sadrl.envs.config import HighwayConfig
 from sadrl.envs.dynamics import VEHICLE_TYPE_2, constrain_controls
 from sadrl.envs.metrics import Termination
 from sadrl.envs.observation import EGO_FEATURES
@@ -129,3 +130,58 @@ def test_pilot_state_is_cleared_by_partial_resets():
     assert int(r["pilot", "direction"][0, k + 1]) == 0 and float(r["pilot", "elapsed"][0, k + 1]) == 0.0
     assert int(r["next", "pilot", "direction"][0, k + 1]) == 1  # and a new change starts there
     assert float(r["pilot", "elapsed"][1, k + 1]) == pytest.approx((k + 1) * 0.1, abs=1e-5)  # the other runs on
+
+
+# Low speed: a lane change braked to a stop (or driven slowly to its end) leaves the car
+# aligned with the lane, and it drives on from there. No standstill time-out: the car stands.
+STANDING = HighwayConfig(standstill_time=1000.0)
+LOW_SPEEDS = (5.0, 8.0, 10.0, 12.0, 15.0)
+
+
+def heading(td, i):
+    return abs(math.degrees(td["next", "observation", "ego"][i, EGO["heading_error"]].item()))
+
+
+def check_braked_change_then_drive_on(scenarios, hold_options, hold, on=200):
+    """Sub-env ``i`` starts ``change_left`` with ``hold_options[i](t)``'s longitudinal part for ``hold`` steps,
+    then drives on with ``keep_lane/accelerate`` for ``on`` steps."""
+    n = len(scenarios)
+    plan = lambda t: torch.tensor([option_index("change_left" if t == 0 else "keep_lane", h(t))  # noqa: E731
+                                   if t < hold else option_index("keep_lane", "accelerate") for h in hold_options])
+    out, _, _ = drive(bank(*scenarios), plan, hold + on, batch_size=n, scenarios=list(range(n)), shield=OFF,
+                      config=STANDING, stop_when_done=False)
+    end = out[hold - 1]["next"]
+    for i in range(n):
+        assert all(int(td["next", "termination"][i]) == Termination.RUNNING for td in out), i  # never off the road
+        stopped = end["state", "ego"][i, 3].item() < 1e-3
+        # Stopped, or the change is over (and some seconds of keep lane have passed): aligned.
+        assert stopped or int(end["pilot", "direction"][i]) == 0, i
+        assert heading(out[hold - 1], i) <= 2.0, (i, heading(out[hold - 1], i))
+        # Driving on, the car returns to (or holds) a lane's centre.
+        assert all(abs(td["next", "observation", "ego"][i, EGO["lateral_offset"]].item() * LANE) < 0.2
+                   for td in out[-30:]), i
+
+
+def long_road(speed):
+    sc = free_road_goal(speed=speed, goal=(3990.0, 4000.0), horizon=2000, num_lanes=3, lane=1)
+    sc.lanes, sc.widths = straight_road(3, LANE, 4000.0)
+    return sc
+
+
+@pytest.mark.parametrize("part", LONGITUDINAL)
+def test_lane_change_at_low_speed_ends_aligned_whatever_the_longitudinal_part(part):
+    # 36 s: at 5 m/s with maintain the change runs over 150 m (about 30 s).
+    check_braked_change_then_drive_on([long_road(v) for v in LOW_SPEEDS], [lambda t: part] * len(LOW_SPEEDS), 360)
+
+
+def test_lane_change_braked_to_a_stop_half_way_ends_aligned():
+    # Maintain for 2 s (the car is half-way, at its largest heading), then brake or brake hard.
+    speeds = (8.0, 11.0, 15.0, 20.0)
+    holds = [lambda t, p=p: "maintain" if t < 20 else p for p in ("brake", "hard_brake")]
+    check_braked_change_then_drive_on([long_road(v) for v in speeds for _ in holds], holds * len(speeds), 120)
+
+
+def test_lane_change_braked_to_a_stop_on_a_curve_ends_aligned():
+    scenarios = [curve(300.0, 12.0) for _ in range(3)]
+    holds = [lambda t: "brake", lambda t: "hard_brake", lambda t: "maintain" if t < 15 else "hard_brake"]
+    check_braked_change_then_drive_on(scenarios, holds, 80)
