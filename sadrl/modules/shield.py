@@ -9,8 +9,11 @@ a change whose target gap has become unsafe is aborted (the pilot returns to the
 Longitudinal rule: each option's short-horizon prediction (the ego with the option's
 acceleration, the others at constant speed, along the road) is checked against the vehicles
 of the lanes the ego occupies while the option runs (a lane change: the own lane until the
-ego's body has left it, the target lane from when it enters); an option that collides is masked wherever another allowed option
-does not (where every option collides, those that collide latest stay allowed).
+ego's body has left it, the target lane from when it enters; at low speed the pilot's profile
+slows down, see :func:`~sadrl.modules.pilot.lane_change_rate`, and the own lane is watched
+until the profile at the slowest speed of the prediction has left it); an option that
+collides is masked wherever another allowed option does not (where every option collides,
+those that collide latest stay allowed).
 
 Pure functions of the observation compute the mask (:func:`option_mask`);
 :class:`Shield` is the environment transform that writes it and replaces an option outside
@@ -30,7 +33,7 @@ from torchrl.envs import Transform
 from sadrl.envs import observation as ob
 from sadrl.envs.dynamics import VEHICLE_TYPE_2
 from sadrl.modules.options import CHANGE_LEFT, CHANGE_RIGHT, KEEP_LANE, LONGITUDINAL, NUM_OPTIONS, OptionConfig
-from sadrl.modules.pilot import PILOT_STATE, Pilot, abort_lane_change, smooth_step
+from sadrl.modules.pilot import PILOT_STATE, Pilot, abort_lane_change, lane_change_rate, smooth_step
 
 __all__ = ["ShieldConfig", "first_contact", "crossing_times", "lane_change_safe", "option_mask", "safest_allowed", "Shield"]
 
@@ -236,7 +239,12 @@ def _option_mask_core(ego: Tensor, neighbors: Tensor, direction: Tensor, target:
     # give those within "until u" windows; "from l" windows (the target lane, from when the
     # body enters it) need a second pass.
     enter, leave = crossing_times(e[_EGO["lane_width"]] * ob.LATERAL_SCALE, ego_width, options.lane_change_duration)
-    until_t = torch.where(active, leave - elapsed, leave)
+    # The profile runs slower at low speed (never faster than in time): the body enters the
+    # target lane no earlier than the profile's time says, and leaves its own lane no later
+    # than at the rate of the slowest speed in the horizon (per longitudinal part).
+    slowest = torch.where(accel[:, None] < 0, (v + accel[:, None] * cfg.horizon).clamp_min(0.0), v)  # (4, B)
+    slowest_rate = lane_change_rate(slowest, options)[0].clamp_min(1e-6)
+    until_t = (torch.where(active, leave - elapsed, leave) / slowest_rate)[:, None]  # (4, 1, B)
     from_t = torch.where(active, enter - elapsed, enter).clamp_min(0.0)
     first_all = _first_contact_t(gap, rel, present, behind, v, accel, torch.zeros((), dtype=dt_, device=dev),
                                  cfg.horizon)  # (4, 6, B)
