@@ -244,7 +244,11 @@ def _option_mask_core(ego: Tensor, neighbors: Tensor, direction: Tensor, target:
     # than at the rate of the slowest speed in the horizon (per longitudinal part).
     slowest = torch.where(accel[:, None] < 0, (v + accel[:, None] * cfg.horizon).clamp_min(0.0), v)  # (4, B)
     slowest_rate = lane_change_rate(slowest, options)[0].clamp_min(1e-6)
-    until_t = (torch.where(active, leave - elapsed, leave) / slowest_rate)[:, None]  # (4, 1, B)
+    until_t = torch.where(active, leave - elapsed, leave) / slowest_rate  # (4, B)
+    # Once crossed, a body that is already out of the lane it came from stays out.
+    d = e[_EGO["lateral_offset"]] * ob.LATERAL_SCALE
+    out = crossed & (torch.where(direction > 0, -d, d) + 0.5 * ego_width <= 0.5 * e[_EGO["lane_width"]] * ob.LATERAL_SCALE)
+    until_t = torch.where(out, 0.0, until_t)[:, None]  # (4, 1, B)
     from_t = torch.where(active, enter - elapsed, enter).clamp_min(0.0)
     first_all = _first_contact_t(gap, rel, present, behind, v, accel, torch.zeros((), dtype=dt_, device=dev),
                                  cfg.horizon)  # (4, 6, B)
