@@ -132,7 +132,7 @@ def test_shield_never_lets_a_masked_option_through_over_10000_random_steps():
     g = torch.Generator().manual_seed(3)
     scenarios = [generate(kind, g) for kind in ("A", "B", "cutout") for _ in range(6)]
     env, pilot = make_env(make_bank(scenarios), batch_size=50, seed=1)
-    policy = hierarchical_policy(RandomOption(seed=0, respect_mask=False), pilot)
+    policy = hierarchical_policy(RandomOption(seed=0, respect_mask=False, per_step=True), pilot)
     r = env.rollout(200, policy, break_when_any_done=False)  # 50 x 200 = 10,000 steps, with resets
     mask, executed, requested = r["action_mask"], r["next", "executed_option"], r["option"]
     assert mask.gather(-1, executed[..., None]).all()
