@@ -19,7 +19,8 @@ import torch  # noqa: E402
 from sadrl.bench import machine_info  # noqa: E402
 from sadrl.evaluate import evaluate  # noqa: E402
 from sadrl.io import atomic_write_json  # noqa: E402
-from sadrl.modules.baselines import RandomOption, RuleBasedDriver, maintain_policy  # noqa: E402
+from sadrl.modules.baselines import RandomOption, RuleBasedDriver, maintain_policy, untrained_actor  # noqa: E402
+from sadrl.modules.hierarchy import make_env  # noqa: E402
 from sadrl.modules.shield import ShieldConfig  # noqa: E402
 from sadrl.scenarios.datasets import KINDS, ensure_default_set, load_set  # noqa: E402
 
@@ -31,6 +32,8 @@ def main() -> int:
         "maintain (no shield)": (maintain_policy, ShieldConfig(enabled=False)),
         "maintain": (maintain_policy, ShieldConfig()),
         "random": (lambda: RandomOption(seed=0), ShieldConfig()),
+        "random (per step)": (lambda: RandomOption(seed=0, per_step=True), ShieldConfig()),
+        "untrained actor": (None, ShieldConfig()),
         "rule-based": (RuleBasedDriver, ShieldConfig()),
         "rule-based (no shield)": (RuleBasedDriver, ShieldConfig(enabled=False)),
     }
@@ -39,7 +42,8 @@ def main() -> int:
     for kind in KINDS:
         bank = load_set(folder, split="test", kinds=[kind])
         for name, (make, shield) in policies.items():
-            r = evaluate(make(), bank, shield=shield)
+            policy = untrained_actor(make_env(bank)[0]) if make is None else make()
+            r = evaluate(policy, bank, shield=shield)
             rows.append({"kind": kind, "policy": name, "episodes": r.episodes, "shares": r.shares,
                          "interventions_per_episode": float(r.interventions.float().mean())})
             print(f"{kind:>12} {name:>24}: " + ", ".join(f"{k} {v:.0%}" for k, v in r.shares.items()))
