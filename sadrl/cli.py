@@ -5,7 +5,53 @@ from __future__ import annotations
 import argparse
 import sys
 
-__all__ = ["main"]
+from sadrl import __version__
+from sadrl.errors import UsageError, UserError, report, run_main
+
+__all__ = ["main", "build_parser"]
+
+
+class _Parser(argparse.ArgumentParser):
+    """Reports a command line that does not parse as one line (a :class:`UsageError`), not usage and exit."""
+
+    def error(self, message: str):
+        raise UsageError(f"{message} (see {self.prog} --help)")
+
+
+def _int_at_least(least: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < least:
+            raise argparse.ArgumentTypeError(f"must be at least {least}, got {value}")
+        return value
+
+    return parse
+
+
+_POSITIVE, _COUNT = _int_at_least(1), _int_at_least(0)
+
+
+def _share(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must lie in [0, 1], got {value:g}")
+    return value
+
+
+def _device(text: str) -> str:
+    import torch
+
+    try:
+        torch.device(text)
+    except RuntimeError:
+        raise argparse.ArgumentTypeError(f"not a torch device: {text!r} (e.g. cpu, cuda, cuda:1)") from None
+    return text
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -44,7 +90,7 @@ def _inspect(args: argparse.Namespace) -> int:
                 warnings.simplefilter("always")
                 sc = read_commonroad(path)
         except (CommonRoadError, OSError) as e:
-            print(f"ERROR {e}")
+            report(e)  # one line on stderr per file that does not read
             failed += 1
             continue
         dyn = [o for o in sc.obstacles if o.role == "dynamic"]
@@ -72,11 +118,11 @@ def _build(args: argparse.Namespace) -> int:
     if args.from_dir:
         files = sorted(Path(args.from_dir).glob("*.xml"))
         if not files:
-            print(f"ERROR {args.from_dir}: no CommonRoad .xml files", file=sys.stderr)
-            return 1
+            raise UserError(f"{args.from_dir}: no CommonRoad .xml files")
         out = Path(args.out or args.name)
         manifest = ds.build_real_road_set(out, files, test_share=args.test_share, seed=args.seed,
-                                          overwrite=args.overwrite, max_speed_change=args.max_speed_change)
+                                          overwrite=args.overwrite, max_speed_change=args.max_speed_change,
+                                          strict=args.strict)
     else:
         kinds = {"A": ["A"], "B": ["B"], "cutout": ["cutout"], "synthetic": ["A", "B", "cutout"],
                  "naturalistic": ["naturalistic"]}
@@ -84,9 +130,7 @@ def _build(args: argparse.Namespace) -> int:
             print(ds.ensure_default_set())
             return 0
         if args.name not in kinds:
-            print(f"ERROR unknown set {args.name!r}: expected one of {sorted(kinds) + ['default']} or --from DIR",
-                  file=sys.stderr)
-            return 1
+            raise UserError(f"unknown set {args.name!r}: expected one of {sorted(kinds) + ['default']} or --from DIR")
         paper = {**ds.PAPER_SIZES, "naturalistic": (300, 50)}
         sizes = {k: (args.train if args.train is not None else paper[k][0],
                      args.test if args.test is not None else paper[k][1]) for k in kinds[args.name]}
@@ -104,25 +148,20 @@ def _build(args: argparse.Namespace) -> int:
 def _render(args: argparse.Namespace) -> int:
     import warnings
 
-    from sadrl.envs.commonroad import CommonRoadError, read_commonroad
+    from sadrl.envs.commonroad import read_commonroad
     from sadrl.scenarios.from_commonroad import extract_ego_scenarios, scenario_from_commonroad
     from sadrl.scenarios.render import render_scenario
 
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            rec = read_commonroad(args.file)
-            if any(p.goals for p in rec.planning_problems):
-                sc, what = scenario_from_commonroad(rec), "planning problem"
-            else:
-                egos = extract_ego_scenarios(rec)
-                if not egos:
-                    print(f"ERROR {args.file}: no goal and no vehicle recorded long enough to be an ego", file=sys.stderr)
-                    return 1
-                sc, what = egos[0], "first extracted ego"
-    except CommonRoadError as e:
-        print(f"ERROR {e}", file=sys.stderr)
-        return 1
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rec = read_commonroad(args.file)  # CommonRoadError and file errors: one line (sadrl.errors)
+        if any(p.goals for p in rec.planning_problems):
+            sc, what = scenario_from_commonroad(rec), "planning problem"
+        else:
+            egos = extract_ego_scenarios(rec)
+            if not egos:
+                raise UserError(f"{args.file}: no goal and no vehicle recorded long enough to be an ego")
+            sc, what = egos[0], "first extracted ego"
     out = render_scenario(sc, args.output, title=f"{rec.benchmark_id} ({what})")
     print(f"wrote {out}")
     return 0
@@ -134,20 +173,21 @@ def _evaluate(args: argparse.Namespace) -> int:
     from sadrl.evaluation_report import evaluate_sets, markdown_table, write_report
     from sadrl.scenarios.datasets import ensure_default_set, load_set
 
+    for spec in args.policies:  # before the sets load (or the default set is built)
+        if spec.endswith(".pt") and not Path(spec).is_file():
+            raise UserError(f"{spec}: no such checkpoint")
     banks = {}
     for folder in args.sets:
         path = ensure_default_set() if folder == "default" else Path(folder)
         kinds = sorted(p.name for p in (path / args.split).iterdir() if p.is_dir()) if (path / args.split).is_dir() else []
         if not kinds:
-            print(f"ERROR {path}: no split {args.split!r} with scenarios", file=sys.stderr)
-            return 1
+            raise UserError(f"{path}: no split {args.split!r} with scenarios")
         for kind in kinds:
             banks[f"{path.name}/{args.split}/{kind}"] = load_set(path, args.split, kinds=[kind])
     try:
         rows = evaluate_sets(args.policies, banks)
-    except (ValueError, FileNotFoundError, RuntimeError) as e:
-        print(f"ERROR {e}", file=sys.stderr)
-        return 1
+    except RuntimeError as e:  # a checkpoint that does not fit its config (load_state_dict)
+        raise UserError(f"evaluate: {e}") from e
     print(markdown_table(rows), end="")
     md, csv_path = write_report(rows, args.out)
     print(f"wrote {md} and {csv_path}")
@@ -157,11 +197,7 @@ def _evaluate(args: argparse.Namespace) -> int:
 def _plot(args: argparse.Namespace) -> int:
     from sadrl.plots import plot_termination_shares
 
-    try:
-        out = plot_termination_shares(args.runs, args.output, title=args.title)
-    except (FileNotFoundError, ValueError) as e:
-        print(f"ERROR {e}", file=sys.stderr)
-        return 1
+    out = plot_termination_shares(args.runs, args.output, title=args.title)
     print(f"wrote {out}")
     return 0
 
@@ -169,11 +205,7 @@ def _plot(args: argparse.Namespace) -> int:
 def _experiment(args: argparse.Namespace) -> int:
     from sadrl.experiments import run_experiment, write_table
 
-    try:
-        results = run_experiment(args.name, out_root=args.out, only=args.only)
-    except (FileNotFoundError, ValueError) as e:
-        print(f"ERROR {e}", file=sys.stderr)
-        return 1
+    results = run_experiment(args.name, out_root=args.out, only=args.only)
     from pathlib import Path
 
     print(Path(write_table(results, Path(args.out) / results["name"] / "table.md")).read_text(), end="")
@@ -181,30 +213,27 @@ def _experiment(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="sadrl", description=__doc__)
+    parser = _Parser(prog="sadrl", description=__doc__,
+                     epilog="A user error (a missing file, a bad value) ends with one line on stderr and exit "
+                            "status 1 (2 for the command line); --debug or SADRL_DEBUG=1 shows its traceback.")
+    parser.add_argument("--version", action="version", version=f"sadrl {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show the traceback of a user error (as SADRL_DEBUG=1)")
     sub = parser.add_subparsers(dest="command", required=True)
     bench = sub.add_parser("bench", help="throughput benchmarks (figures, not tests)")
     bench_sub = bench.add_subparsers(dest="what", required=True)
     env = bench_sub.add_parser("env", help="env-steps/s of env.rollout with random controls")
-    env.add_argument("--batch", type=int, nargs="+", default=[1, 256, 4096, 16384], help="batch sizes B")
-    env.add_argument("--vehicles", type=int, default=24, help="other vehicles per scenario")
-    env.add_argument("--steps", type=int, default=None, help="rollout length per row")
-    env.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
-    env.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
-    env.add_argument("--no-compile", action="store_true", help="run the step eagerly")
-    env.add_argument("--json", default=None, help="also write the rows to this JSON file")
-    env.set_defaults(func=_bench)
+    env.add_argument("--batch", type=_POSITIVE, nargs="+", default=[1, 256, 4096, 16384], help="batch sizes B")
     stack = bench_sub.add_parser("stack", help="env-steps/s of the hierarchical stack: policy, pilot, shield, env")
-    stack.add_argument("--batch", type=int, nargs="+", default=[256, 4096], help="batch sizes B")
+    stack.add_argument("--batch", type=_POSITIVE, nargs="+", default=[256, 4096], help="batch sizes B")
     stack.add_argument("--policy", choices=["actor", "rule"], default="actor", help="high-level policy")
-    for flag, kw in (("--vehicles", dict(type=int, default=24, help="other vehicles per scenario")),
-                     ("--steps", dict(type=int, default=None, help="rollout length per row")),
-                     ("--device", dict(default="cpu", help="torch device, e.g. cpu or cuda")),
-                     ("--threads", dict(type=int, default=1, help="torch threads (default 1)")),
-                     ("--no-compile", dict(action="store_true", help="run eagerly")),
-                     ("--json", dict(default=None, help="also write the rows to this JSON file"))):
-        stack.add_argument(flag, **kw)
-    stack.set_defaults(func=_bench)
+    for what in (env, stack):
+        what.add_argument("--vehicles", type=_COUNT, default=24, help="other vehicles per scenario")
+        what.add_argument("--steps", type=_POSITIVE, default=None, help="rollout length per row")
+        what.add_argument("--device", type=_device, default="cpu", help="torch device, e.g. cpu or cuda")
+        what.add_argument("--threads", type=_POSITIVE, default=1, help="torch threads (default 1)")
+        what.add_argument("--no-compile", action="store_true", help="run the step eagerly")
+        what.add_argument("--json", default=None, help="also write the rows to this JSON file")
+        what.set_defaults(func=_bench)
     ev = sub.add_parser("evaluate", help="run policies once on every scenario of sets: G and termination shares")
     ev.add_argument("policies", nargs="+", help="maintain, random, rule-based, a checkpoint .pt, or module:attribute")
     ev.add_argument("--sets", nargs="+", default=["default"], help="scenario set folders (default: the embedded set)")
@@ -231,15 +260,18 @@ def build_parser() -> argparse.ArgumentParser:
     build.add_argument("--from", dest="from_dir", default=None, help="extract real-road scenarios from the "
                        "CommonRoad recordings in this folder (split by recording)")
     build.add_argument("--out", default=None, help="the set's folder (default: NAME)")
-    build.add_argument("--train", type=int, default=None, help="train scenarios per type (paper: 1000)")
-    build.add_argument("--test", type=int, default=None, help="test scenarios per type (paper: 200)")
-    build.add_argument("--test-share", type=float, default=0.15, help="share of recordings for test (--from)")
+    build.add_argument("--train", type=_COUNT, default=None, help="train scenarios per type (paper: 1000)")
+    build.add_argument("--test", type=_COUNT, default=None, help="test scenarios per type (paper: 200)")
+    build.add_argument("--test-share", type=_share, default=0.15, help="share of recordings for test (--from)")
+    build.add_argument("--strict", action="store_true",
+                       help="--from: stop at a recording that does not read (default: skip it, naming it on stderr "
+                            "and in the manifest)")
     build.add_argument("--max-speed-change", type=float, default=None,
                        help="--from: only egos whose recorded speed varies by at most this many m/s (free flow)")
     build.add_argument("--seed", type=int, default=0)
-    build.add_argument("--easy-share", type=float, default=0.0,
+    build.add_argument("--easy-share", type=_share, default=0.0,
                        help="a set with easy scenarios (WES): this share of each critical type solved by maintain")
-    build.add_argument("--workers", type=int, default=None,
+    build.add_argument("--workers", type=_POSITIVE, default=None,
                        help="processes building the (split, type) parts side by side (default: one per core)")
     build.add_argument("--overwrite", action="store_true", help="replace an existing set")
     build.set_defaults(func=_build)
@@ -251,8 +283,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    return args.func(args)
+    """Run the command line ``argv`` (default: ``sys.argv[1:]``); the exit status.
+
+    A user error (:mod:`sadrl.errors`) ends with one line ``sadrl: MESSAGE`` on stderr and status 1,
+    a command line that does not parse with status 2; ``--debug`` or ``SADRL_DEBUG=1`` re-raises.
+    """
+    try:
+        args = build_parser().parse_args(argv)
+    except UsageError as e:
+        return report(e)
+    return run_main(args.func, args, debug=args.debug)
 
 
 if __name__ == "__main__":

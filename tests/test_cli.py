@@ -1,7 +1,14 @@
-"""The sadrl command: scenario inspection and the benchmark's JSON."""
+"""The sadrl command: scenario inspection, the benchmark's JSON, one line per user error."""
 
 import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 
+import pytest
+
+import sadrl
 from sadrl.cli import main
 
 from .test_commonroad_read import MINIMAL
@@ -16,8 +23,10 @@ def test_inspect_prints_one_line_per_file_and_fails_on_a_bad_one(tmp_path, capsy
     assert out.strip() == (f"{good}: 2020a, 1 lanelets, 1 vehicles, horizon 1 steps, dt 0.1 s, "
                            "goal: time 10-50, 1 shape(s)")
     assert main(["scenarios", "inspect", str(good), str(bad)]) == 1
-    lines = capsys.readouterr().out.strip().splitlines()
-    assert len(lines) == 2 and lines[1].startswith(f"ERROR {bad}:")
+    captured = capsys.readouterr()
+    assert captured.out.startswith(f"{good}: 2020a") and len(captured.out.splitlines()) == 1
+    (line,) = captured.err.splitlines()  # the bad file's errors go to stderr, one line
+    assert line.startswith(f"sadrl: {bad}:")
 
 
 def test_bench_env_writes_json(tmp_path, capsys):
@@ -50,7 +59,7 @@ def test_render_writes_a_png(tmp_path, capsys):
     bad.write_text("<commonRoad")
     assert main(["scenarios", "render", str(bad), "-o", str(tmp_path / "no.png")]) == 1
     assert not (tmp_path / "no.png").exists()
-    assert "ERROR" in capsys.readouterr().err
+    assert capsys.readouterr().err.startswith(f"sadrl: {bad}:")
 
 
 def test_evaluate_baselines_and_a_checkpoint_writes_markdown_and_csv(tmp_path, capsys):
@@ -79,3 +88,84 @@ def test_evaluate_baselines_and_a_checkpoint_writes_markdown_and_csv(tmp_path, c
     assert out.with_suffix(".md").exists()
     assert main(["evaluate", "nonsense", "--sets", str(tmp_path / "set"), "--out", str(out)]) == 1
     assert "policy 'nonsense'" in capsys.readouterr().err
+
+
+def _one_error_line(capsys):
+    captured = capsys.readouterr()
+    lines = captured.err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("sadrl: "), captured.err
+    return lines[0]
+
+
+def test_building_into_a_folder_that_is_not_empty_is_one_line(tmp_path, capsys):
+    out = tmp_path / "set"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    assert main(["scenarios", "build", "A", "--out", str(out), "--train", "1", "--test", "1"]) == 1
+    line = _one_error_line(capsys)
+    assert str(out) in line and "exists" in line and "--overwrite" in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["set"] and (out / "notes.txt").read_text() == "mine"
+
+
+def test_rendering_a_missing_file_is_one_line(tmp_path, capsys):
+    missing = tmp_path / "missing.xml"
+    assert main(["scenarios", "render", str(missing), "-o", str(tmp_path / "x.png")]) == 1
+    assert _one_error_line(capsys) == f"sadrl: {missing}: No such file or directory"
+
+
+@pytest.mark.parametrize("args, option", [
+    (["bench", "env", "--batch", "0"], "--batch"),
+    (["bench", "env", "--batch", "4", "--steps", "-1"], "--steps"),
+    (["bench", "stack", "--threads", "0"], "--threads"),
+    (["scenarios", "build", "A", "--train", "-2"], "--train"),
+    (["scenarios", "build", "real", "--from", ".", "--test-share", "1.5"], "--test-share"),
+    (["bench", "env", "--device", "nonsense"], "--device"),
+    (["scenarios", "bild", "A"], "bild"),
+])
+def test_a_bad_value_on_the_command_line_is_one_line_and_status_2(args, option, capsys):
+    assert main(args) == 2
+    assert option in _one_error_line(capsys)
+
+
+def test_evaluating_a_missing_checkpoint_is_one_line(tmp_path, capsys):
+    missing = tmp_path / "nowhere.pt"
+    assert main(["evaluate", "maintain", str(missing), "--sets", str(tmp_path)]) == 1
+    assert _one_error_line(capsys) == f"sadrl: {missing}: no such checkpoint"
+    assert main(["evaluate", "maintain", "--sets", str(tmp_path / "noset")]) == 1
+    assert str(tmp_path / "noset") in _one_error_line(capsys)
+
+
+def test_plotting_a_folder_without_runs_is_one_line(tmp_path, capsys):
+    assert main(["plot", str(tmp_path), "-o", str(tmp_path / "p.png")]) == 1
+    line = _one_error_line(capsys)
+    assert str(tmp_path) in line and "share_goal_reached" in line
+    assert not (tmp_path / "p.png").exists()
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as stop:
+        main(["--version"])
+    assert stop.value.code == 0 and capsys.readouterr().out == f"sadrl {sadrl.__version__}\n"
+
+
+def _sadrl(*args, env=None):
+    root = Path(__file__).resolve().parents[1]
+    environ = {k: v for k, v in os.environ.items() if k != "SADRL_DEBUG"}
+    environ["PYTHONPATH"] = os.pathsep.join([str(root), environ.get("PYTHONPATH", "")])
+    return subprocess.run([sys.executable, "-m", "sadrl", *args], capture_output=True, text=True,
+                          env={**environ, **(env or {})}, cwd=root, timeout=300)
+
+
+def test_the_command_prints_no_traceback_unless_debugging(tmp_path):
+    missing = str(tmp_path / "missing.xml")
+    plain = _sadrl("scenarios", "render", missing, "-o", str(tmp_path / "x.png"))
+    assert plain.returncode == 1 and plain.stdout == ""
+    assert plain.stderr == f"sadrl: {missing}: No such file or directory\n"
+    for debugging in (_sadrl("scenarios", "render", missing, "-o", "x.png", env={"SADRL_DEBUG": "1"}),
+                      _sadrl("--debug", "scenarios", "render", missing, "-o", "x.png")):
+        assert debugging.returncode == 1
+        assert "Traceback (most recent call last)" in debugging.stderr and "FileNotFoundError" in debugging.stderr
+    usage = _sadrl("bench", "env", "--batch", "0")
+    assert usage.returncode == 2 and len(usage.stderr.splitlines()) == 1 and "--batch" in usage.stderr
+    version = _sadrl("--version")
+    assert version.returncode == 0 and version.stdout == f"sadrl {sadrl.__version__}\n"
