@@ -1,6 +1,7 @@
 """Scenario sets: build (atomic, deterministic, counted), load through the cache, real-road extraction."""
 
 import json
+import shutil
 
 import pytest
 import torch
@@ -143,6 +144,65 @@ def test_real_road_egos_of_near_constant_speed(tmp_path):
     assert 0 < len(steady) < len(every)
     starts = {(round(sc.ego[0], 6), round(sc.ego[1], 6)) for sc in every}
     assert all((round(sc.ego[0], 6), round(sc.ego[1], 6)) in starts for sc in steady)
+
+
+SMALL = ("DEU_AachenBrand-1_43225_T-300.cr.xml", "DEU_LocationALower43-1_431805_T-1880.cr.xml")
+
+
+@pytest.fixture
+def recordings_with_a_broken_one(tmp_path):
+    """A folder of two shared recordings (copied) and a truncated third."""
+    if not SHARED.is_dir():
+        pytest.skip(f"no shared scenarios at {SHARED}")
+    folder = tmp_path / "recordings"
+    folder.mkdir()
+    for name in SMALL:
+        shutil.copyfile(SHARED / "commonroad" / name, folder / name)
+    data = (folder / SMALL[0]).read_bytes()
+    (folder / "DEU_Truncated-1_1_T-1.xml").write_bytes(data[: len(data) // 2])
+    return folder
+
+
+def test_a_recording_that_does_not_read_is_skipped_and_named(recordings_with_a_broken_one, tmp_path, capsys):
+    from sadrl.envs.commonroad import CommonRoadError
+    from sadrl.io import STDERR
+
+    folder = recordings_with_a_broken_one
+    broken = folder / "DEU_Truncated-1_1_T-1.xml"
+    manifest = ds.build_real_road_set(tmp_path / "real", sorted(folder.glob("*.xml")), test_share=0.5, seed=0,
+                                      stream=STDERR)
+    (skip,) = manifest["skipped"]
+    assert skip["file"] == broken.name and skip["error"].startswith(f"{broken}:") and "malformed XML" in skip["error"]
+    lines = [line for line in capsys.readouterr().err.split("\n") if "skipped" in line]
+    assert lines == [f"sadrl: skipped {skip['error']}"]
+    # the others are split as if the broken one were not there
+    alone = ds.build_real_road_set(tmp_path / "alone", [folder / n for n in SMALL], test_share=0.5, seed=0, stream=None)
+    assert manifest["splits"] == alone["splits"] and alone["skipped"] == []
+    assert json.loads((tmp_path / "real" / "manifest.json").read_text())["skipped"] == [skip]
+    assert ds.load_set(tmp_path / "real", "train").batch_size[0] == manifest["splits"]["train"]["real"]["count"] > 0
+
+    with pytest.raises(CommonRoadError, match="malformed XML"):
+        ds.build_real_road_set(tmp_path / "strict", sorted(folder.glob("*.xml")), stream=None, strict=True)
+    assert not (tmp_path / "strict").exists() and not list(tmp_path.glob(".strict*"))
+    with pytest.raises(ValueError, match="none of the 1 recording"):
+        ds.build_real_road_set(tmp_path / "none", [broken], stream=None)
+
+
+def test_cli_build_from_a_folder_skips_or_with_strict_stops(recordings_with_a_broken_one, tmp_path, capsys):
+    folder = recordings_with_a_broken_one
+    broken = folder / "DEU_Truncated-1_1_T-1.xml"
+    assert main(["scenarios", "build", "real", "--from", str(folder), "--out", str(tmp_path / "real"),
+                 "--test-share", "0.5"]) == 0
+    captured = capsys.readouterr()
+    (line,) = [line for line in captured.err.split("\n") if "skipped" in line]
+    assert line.startswith(f"sadrl: skipped {broken}:") and "malformed XML" in line
+    assert "real/train/real:" in captured.out
+    assert main(["scenarios", "build", "real", "--from", str(folder), "--out", str(tmp_path / "strict"),
+                 "--strict"]) == 1
+    err = capsys.readouterr().err
+    (line,) = [line for line in err.split("\n") if line.startswith("sadrl:")]
+    assert line.startswith(f"sadrl: {broken}:") and "malformed XML" in line and err.endswith(line + "\n")
+    assert not (tmp_path / "strict").exists()
 
 
 def test_cli_build_and_the_default_set(tmp_path, monkeypatch, capsys):

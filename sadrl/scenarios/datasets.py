@@ -354,35 +354,62 @@ def _maintain_shares(scenarios: list[Scenario]) -> dict[str, float]:
 
 def build_real_road_set(out: str | os.PathLike, recordings: list, test_share: float = 0.15, seed: int = 0,
                         dt: float = 0.1, overwrite: bool = False, stream=STDERR,
-                        max_speed_change: float | None = None) -> dict:
+                        max_speed_change: float | None = None, strict: bool = False) -> dict:
     """Ego-centric scenarios from CommonRoad recordings, split by recording, written as a set.
 
-    Each recording feeds either train or test (:func:`split_by_recording`); every vehicle recorded
-    long enough becomes an ego (:func:`extract_ego_scenarios`, with ``max_speed_change`` only
-    those of near-constant speed); infeasible ones are dropped and counted. The manifest also
-    reports how "maintain" ends in each split (``maintain_shares``) and in each recording
-    (``per_recording``: egos, mean initial ego speed, maintain shares), the calibration figure.
+    Each recording that reads feeds either train or test (:func:`split_by_recording`); every
+    vehicle recorded long enough becomes an ego (:func:`extract_ego_scenarios`, with
+    ``max_speed_change`` only those of near-constant speed); infeasible ones are dropped and
+    counted. The manifest also reports how "maintain" ends in each split (``maintain_shares``)
+    and in each recording (``per_recording``: egos, mean initial ego speed, maintain shares), the
+    calibration figure.
+
+    A recording that does not read (:class:`~sadrl.envs.commonroad.CommonRoadError`, a file
+    error) is skipped: named with the reason in the manifest (``skipped``: ``[{"file", "error"}]``)
+    and, one line per file, on ``stream``; the others are split as if it were not there. With
+    ``strict`` its error is raised instead, and nothing is written.
     """
     import warnings
 
-    train, test = split_by_recording(list(recordings), test_share, seed)
+    from sadrl.envs.commonroad import CommonRoadError
+    from sadrl.errors import user_error_message
+
     with _Staging(Path(out), overwrite) as stage:
-        manifest = {"kind": "real-road", "seed": seed, "dt": dt, "max_speed_change": max_speed_change, "splits": {}}
-        for split, files in (("train", train), ("test", test)):
-            kept, dropped, per_recording, t0 = [], 0, {}, time.perf_counter()
-            for i, path in enumerate(files):
+        egos_of, dropped_of, skipped, t0 = {}, {}, [], time.perf_counter()
+        for i, path in enumerate(recordings):
+            try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
-                    egos = extract_ego_scenarios(read_commonroad(path), dt=dt, max_speed_change=max_speed_change)
-                ok = [sc for sc in egos if not feasibility_problems(sc)]
-                dropped += len(egos) - len(ok)
-                kept += ok
-                if ok:  # calibration: how "maintain" ends in them (the paper: 92 % reach the goal)
-                    per_recording[Path(path).name] = {"egos": len(ok), "mean_speed": sum(sc.ego[3] for sc in ok) / len(ok),
-                                                      "maintain_shares": _maintain_shares(ok)}
-                _progress(f"{split}/real", i + 1, len(files), t0, stream)
+                    recording = read_commonroad(path)
+            except (CommonRoadError, OSError) as e:
+                if strict:
+                    if stream is not None and i:  # the error's line after the progress bar's
+                        stream.write("\n")
+                    raise
+                error = user_error_message(e)  # names the file, and the line where there is one
+                skipped.append({"file": Path(path).name, "error": error if str(path) in error else f"{path}: {error}"})
+            else:
+                egos = extract_ego_scenarios(recording, dt=dt, max_speed_change=max_speed_change)
+                egos_of[path] = [sc for sc in egos if not feasibility_problems(sc)]
+                dropped_of[path] = len(egos) - len(egos_of[path])
+            _progress("recordings", i + 1, len(recordings), t0, stream)
+        for skip in skipped if stream is not None else ():  # after the progress bar's last line
+            stream.write(f"sadrl: skipped {skip['error']}\n")
+        if not egos_of:
+            raise ValueError(f"build_real_road_set: none of the {len(recordings)} recording(s) reads"
+                             + (f" ({skipped[0]['error']})" if skipped else ""))
+        train, test = split_by_recording(list(egos_of), test_share, seed)
+        manifest = {"kind": "real-road", "seed": seed, "dt": dt, "max_speed_change": max_speed_change, "splits": {},
+                    "skipped": skipped}
+        for split, files in (("train", train), ("test", test)):
+            kept = [sc for path in files for sc in egos_of[path]]
+            per_recording = {  # calibration: how "maintain" ends in them (the paper: 92 % reach the goal)
+                Path(path).name: {"egos": len(ok), "mean_speed": sum(sc.ego[3] for sc in ok) / len(ok),
+                                  "maintain_shares": _maintain_shares(ok)}
+                for path in files if (ok := egos_of[path])}
             _write_scenarios(stage / split / "real", "real", kept)
-            entry = {"count": len(kept), "infeasible": dropped, "recordings": [Path(p).name for p in files]}
+            entry = {"count": len(kept), "infeasible": sum(dropped_of[p] for p in files),
+                     "recordings": [Path(p).name for p in files]}
             if kept:
                 entry["maintain_shares"] = _maintain_shares(kept)
                 entry["per_recording"] = per_recording
