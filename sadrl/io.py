@@ -1,15 +1,40 @@
-"""Small I/O helpers: atomic writes, so an interrupted run never leaves a half-written file."""
+"""Small I/O helpers: atomic writes, so an interrupted run never leaves a half-written file.
+
+Files and folders made here get the permissions any other program's would: the kernel applies
+the user's umask (``0o666 & ~umask`` for files, ``0o777 & ~umask`` for folders), so under the
+usual umask 022 a written set or checkpoint is readable by the group and others. Nothing reads
+or changes the process's umask (which would race with other threads).
+"""
 
 from __future__ import annotations
 
 import json
 import os
+import secrets
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_json", "STDOUT", "STDERR"]
+__all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_json", "make_temp_dir", "STDOUT", "STDERR"]
+
+_TRIES = 100
+
+
+def _unique(parent: Path, prefix: str, suffix: str, make) -> Path:
+    """``make(path)`` for a fresh random name ``parent/prefix<random>suffix``; the path it made."""
+    for _ in range(_TRIES):
+        path = parent / f"{prefix}{secrets.token_hex(6)}{suffix}"
+        try:
+            make(path)
+        except FileExistsError:
+            continue
+        return path
+    raise FileExistsError(f"{parent}: no free temporary name {prefix}...{suffix} after {_TRIES} tries")
+
+
+def make_temp_dir(parent: str | os.PathLike, prefix: str) -> Path:
+    """A new empty folder ``parent/<prefix><random>``, mode ``0o777 & ~umask`` (unlike ``tempfile.mkdtemp``'s 0700)."""
+    return _unique(Path(parent), prefix, "", lambda p: os.mkdir(p, 0o777))
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
@@ -18,18 +43,27 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
+    """Write ``data`` to ``path`` through a temporary file in the same folder, ``fsync`` and a rename.
+
+    The file gets mode ``0o666 & ~umask``, as ``open(path, "wb")`` would give it (not
+    ``tempfile.mkstemp``'s 0600); missing folders above it are made, ``0o777 & ~umask``.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fds = []
+
+    def create(tmp: Path) -> None:
+        fds.append(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0), 0o666))
+
+    tmp = _unique(path.parent, f".{path.name}.", ".tmp", create)
     try:
-        with os.fdopen(fd, "wb") as f:
+        with os.fdopen(fds[0], "wb") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
     return path
 

@@ -16,6 +16,7 @@ from sadrl.scenarios.synthetic import generate
 from sadrl.scenarios.verify import maintain_outcomes
 
 from .test_commonroad_read import SHARED, needs_shared
+from .test_io import mode, umask
 
 TINY = {"A": (2, 1), "B": (2, 1), "cutout": (2, 1)}
 
@@ -23,7 +24,8 @@ TINY = {"A": (2, 1), "B": (2, 1), "cutout": (2, 1)}
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
     out = tmp_path_factory.mktemp("sets") / "tiny"
-    return out, ds.build_synthetic_set(out, TINY, seed=3, stream=None)
+    with umask(0o022):  # the usual one (test_a_set_follows_the_umask)
+        return out, ds.build_synthetic_set(out, TINY, seed=3, stream=None)
 
 
 def test_build_writes_splits_manifest_and_nothing_else(built):
@@ -37,6 +39,15 @@ def test_build_writes_splits_manifest_and_nothing_else(built):
             assert stats["generated"] >= stats["count"] + stats["infeasible"]
     assert not [p for p in out.parent.iterdir() if ".partial-" in p.name]
     assert manifest["config"]["lane_width"] == [3.5, 3.75] and manifest["seed"] == 3
+
+
+def test_a_set_follows_the_umask(built):
+    """Built under umask 022 (in worker processes too), the set is readable by all, as other files are."""
+    out, _ = built
+    files = [p for p in out.rglob("*") if p.is_file()]
+    folders = [out, *(p for p in out.rglob("*") if p.is_dir())]
+    assert {p.name for p in files} >= {"manifest.json", ".bank-A-B-cutout.pt", "A_00000.xml"}
+    assert {mode(p) for p in files} == {0o644} and {mode(p) for p in folders} == {0o755}
 
 
 def test_the_same_seed_builds_the_same_files(built, tmp_path):
@@ -96,6 +107,15 @@ def test_an_existing_set_is_kept_unless_overwritten(built):
     out, _ = built
     with pytest.raises(FileExistsError, match="exists"):
         ds.build_synthetic_set(out, TINY, seed=3, stream=None)
+
+
+def test_a_set_may_go_into_an_empty_folder(tmp_path):
+    (tmp_path / "set").mkdir()
+    with ds._Staging(tmp_path / "set", overwrite=False) as stage:
+        (stage / "manifest.json").write_text("{}")
+    assert [p.name for p in tmp_path.iterdir()] == ["set"] and (tmp_path / "set" / "manifest.json").exists()
+    with pytest.raises(FileExistsError, match="exists"):
+        ds._Staging(tmp_path / "set", overwrite=False)
 
 
 def test_synthetic_scenarios_survive_the_xml_round_trip(tmp_path):

@@ -32,7 +32,7 @@ from sadrl.envs.bank import ScenarioBank
 from sadrl.envs.builders import Scenario, make_bank
 from sadrl.envs.commonroad import commonroad_xml, read_commonroad
 from sadrl.envs.metrics import Termination
-from sadrl.io import STDERR, atomic_write_bytes, atomic_write_json
+from sadrl.io import STDERR, atomic_write_bytes, atomic_write_json, make_temp_dir
 from sadrl.scenarios.from_commonroad import (
     commonroad_from_scenario, extract_ego_scenarios, scenario_from_commonroad, split_by_recording,
 )
@@ -67,15 +67,19 @@ def _progress(label: str, done: int, total: int, t0: float, stream=STDERR) -> No
     stream.flush()
 
 
+def _empty_folder(path: Path) -> bool:
+    return path.is_dir() and next(path.iterdir(), None) is None
+
+
 class _Staging:
-    """A temporary folder beside ``target`` that becomes ``target`` on success."""
+    """A temporary folder beside ``target`` that becomes ``target`` on success (``target`` may be an empty folder)."""
 
     def __init__(self, target: Path, overwrite: bool):
         self.target = Path(target)
-        if self.target.exists() and not overwrite:
+        if self.target.exists() and not overwrite and not _empty_folder(self.target):
             raise FileExistsError(f"{self.target}: exists (pass overwrite=True, or --overwrite, to replace it)")
         self.target.parent.mkdir(parents=True, exist_ok=True)
-        self.path = Path(tempfile.mkdtemp(dir=self.target.parent, prefix=f".{self.target.name}.partial-"))
+        self.path = make_temp_dir(self.target.parent, f".{self.target.name}.partial-")  # umask's mode, not 0700
 
     def commit(self) -> Path:
         old = None

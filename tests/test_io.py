@@ -1,0 +1,67 @@
+"""sadrl.io: atomic writes whose files and folders follow the user's umask."""
+
+import contextlib
+import os
+import stat
+
+import pytest
+import torch
+
+from sadrl.io import atomic_write_bytes, atomic_write_json, make_temp_dir
+
+
+@contextlib.contextmanager
+def umask(mask):
+    """Run the block under ``mask`` (the process's umask), then restore the old one."""
+    old = os.umask(mask)
+    try:
+        yield
+    finally:
+        os.umask(old)
+
+
+def mode(path):
+    return stat.S_IMODE(os.stat(path).st_mode)
+
+
+@pytest.mark.parametrize("mask, file_mode, folder_mode", [(0o022, 0o644, 0o755), (0o077, 0o600, 0o700),
+                                                          (0o002, 0o664, 0o775)])
+def test_written_files_and_folders_follow_the_umask(tmp_path, mask, file_mode, folder_mode):
+    from sadrl.scenarios.datasets import _Staging
+    from sadrl.trainers._common import load_checkpoint, save_checkpoint
+
+    with umask(mask):
+        written = atomic_write_bytes(tmp_path / "new" / "a.bin", b"abc")
+        report = atomic_write_json(tmp_path / "r.json", {"a": 1})
+        ckpt = save_checkpoint(tmp_path / "ckpt" / "a.pt", {"weights": torch.ones(2), "frames": 3})
+        with _Staging(tmp_path / "set", overwrite=False) as stage:
+            assert mode(stage) == folder_mode
+            atomic_write_json(stage / "manifest.json", {})
+        folder = make_temp_dir(tmp_path, ".scratch-")
+    assert written.read_bytes() == b"abc" and load_checkpoint(ckpt)["frames"] == 3
+    for f in (written, report, ckpt, tmp_path / "set" / "manifest.json"):
+        assert mode(f) == file_mode, f
+    for d in (tmp_path / "new", tmp_path / "ckpt", tmp_path / "set", folder):
+        assert mode(d) == folder_mode, d
+    assert folder.name.startswith(".scratch-")  # and no temporary file or partial set is left
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([folder.name, "ckpt", "new", "r.json", "set"])
+
+
+def test_an_atomic_write_replaces_and_leaves_no_temporary_file(tmp_path):
+    target = tmp_path / "a.txt"
+    target.write_text("old")
+    atomic_write_bytes(target, b"new")
+    assert target.read_bytes() == b"new" and [p.name for p in tmp_path.iterdir()] == ["a.txt"]
+
+
+def test_a_failed_write_leaves_the_old_file(tmp_path, monkeypatch):
+    target = tmp_path / "a.txt"
+    target.write_text("old")
+
+    def refuse(src, dst):
+        raise OSError(28, "No space left on device", str(dst))
+
+    monkeypatch.setattr(os, "replace", refuse)
+    with pytest.raises(OSError, match="No space"):
+        atomic_write_bytes(target, b"new")
+    assert target.read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["a.txt"]
