@@ -91,3 +91,94 @@ def test_constraints_match_reference_elementwise():
     for i in range(n):
         assert ours[i, 0] == pytest.approx(steering_constraints(state[i, 2].item(), u[i, 0].item(), p.steering))
         assert ours[i, 1] == pytest.approx(acceleration_constraints(state[i, 3].item(), u[i, 1].item(), p.longitudinal))
+
+
+def _along_heading(states, psi0):
+    """Travel along the initial heading of each state in ``states`` (..., 5) from the first."""
+    d = states[..., :2] - states[..., :1, :2]
+    return d[..., 0] * math.cos(psi0) + d[..., 1] * math.sin(psi0)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_braking_at_standstill_does_not_move_without_reverse(dtype):
+    psi = torch.tensor([0.0, 0.7, -2.5, math.pi], dtype=dtype)
+    state = torch.stack([torch.full_like(psi, 10.0), torch.full_like(psi, -3.0), torch.zeros_like(psi),
+                         torch.zeros_like(psi), psi], dim=-1)
+    brake = torch.tensor([0.0, -20.0], dtype=dtype).expand(4, 2)  # beyond the limit: -11.5 m/s^2
+    start = state.clone()
+    for _ in range(20):  # 2 s
+        state = rk4_step(state, brake, DT, VEHICLE_TYPE_2, allow_reverse=False)
+        assert (state[:, 3] == 0).all()
+    assert torch.allclose(state[:, :2], start[:, :2], atol=1e-6, rtol=0)
+    assert torch.equal(state[:, 4], start[:, 4])
+
+
+@pytest.mark.parametrize("v0, accel", [(1.0, -11.5), (1.0, -3.0), (0.3, -11.5), (0.05, -1.0)])
+def test_braking_to_a_stop_never_moves_backwards(v0, accel):
+    state = torch.tensor([[0.0, 0.0, 0.02, v0, 0.4]], dtype=torch.float64)
+    states = [state]
+    for _ in range(30):
+        state = rk4_step(state, torch.tensor([[0.0, accel]], dtype=torch.float64), DT, VEHICLE_TYPE_2,
+                         allow_reverse=False)
+        states.append(state)
+    states = torch.cat(states)
+    s = _along_heading(states, 0.4)
+    assert (s.diff() >= 0).all() and (states[:, 3] >= 0).all()
+    # the braking distance, and less than half a step at the initial speed more (the stop falls on a step end)
+    exact = v0 ** 2 / (2 * -accel)
+    assert states[-1, 3] == 0 and exact - 1e-9 <= s[-1] <= exact + v0 * DT / 2
+
+
+def test_reversing_still_works_with_allow_reverse():
+    state = torch.tensor([[0.0, 0.0, 0.0, 0.0, 0.0]], dtype=torch.float64)
+    for _ in range(10):  # 1 s at -2 m/s^2
+        state = rk4_step(state, torch.tensor([[0.0, -2.0]], dtype=torch.float64), DT, VEHICLE_TYPE_2)
+    assert state[0, 3].item() == pytest.approx(-2.0) and state[0, 0].item() == pytest.approx(-1.0)
+
+
+def _reference_rk4_float32(x0, controls, p):
+    """The reference right-hand side, RK4-integrated in float32 (what the float32 rollout can reach)."""
+    dt = np.float32(DT)
+    x = np.array(x0, dtype=np.float32)
+    out = [x.copy()]
+    for u in controls.astype(np.float32):
+        f = lambda s: np.array(vehicle_dynamics_ks(s, u, p), dtype=np.float32)  # noqa: E731
+        k1 = f(x)
+        k2 = f((x + np.float32(0.5) * dt * k1).astype(np.float32))
+        k3 = f((x + np.float32(0.5) * dt * k2).astype(np.float32))
+        k4 = f((x + dt * k3).astype(np.float32))
+        x = (x + dt / np.float32(6) * (k1 + 2 * k2 + 2 * k3 + k4)).astype(np.float32)
+        out.append(x.copy())
+    return np.stack(out)
+
+
+def test_full_steering_range_at_speed_matches_a_float32_reference():
+    """Steering swept to its limits (+-1.066 rad) at 2 to 48 m/s for 10 s: float32 rounding
+    reaches about 2 mm in position (1e-3 no longer holds), as much as in a plain float32 RK4 of the
+    reference; our rollout stays within 1e-5 of that one."""
+    p = parameters_vehicle2()
+    batch = 8
+    t = torch.arange(STEPS, dtype=torch.float64) * DT
+    controls = torch.zeros(batch, STEPS, 2, dtype=torch.float64)
+    for i in range(batch):
+        controls[i, :, 0] = 0.6 * torch.sign(torch.sin(2 * math.pi * (0.05 + 0.02 * i) * t + i))
+        controls[i, :, 1] = 0.5 * torch.sin(2 * math.pi * 0.2 * t + i)
+    x0 = torch.zeros(batch, 5, dtype=torch.float64)
+    x0[:, 0] = torch.linspace(0.0, 90.0, batch, dtype=torch.float64)
+    x0[:, 3] = torch.linspace(2.0, 48.0, batch, dtype=torch.float64)
+    state = x0.to(torch.float32)
+    ours = [state]
+    for k in range(STEPS):
+        state = rk4_step(state, controls[:, k].to(torch.float32), DT, VEHICLE_TYPE_2)
+        ours.append(state)
+    ours = torch.stack(ours, dim=1).double().numpy()
+    worst, at_limit = 0.0, 0
+    for i in range(batch):
+        ref = _reference_rk4(x0[i].numpy(), controls[i].numpy(), p)
+        ref32 = _reference_rk4_float32(x0[i].numpy(), controls[i].numpy(), p)
+        at_limit += np.abs(ref[:, 2]).max() > 1.0
+        assert np.abs(ours[i] - ref32)[:, :2].max() < 1e-5
+        err, err32 = np.abs(ours[i] - ref)[:, :2].max(), np.abs(ref32 - ref)[:, :2].max()
+        assert err < 5e-3 and err == pytest.approx(err32, rel=0.1, abs=1e-5)
+        worst = max(worst, err)
+    assert at_limit >= 6 and worst > 1e-3  # the steering limit is reached; the 1e-3 bound above would fail

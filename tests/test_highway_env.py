@@ -142,6 +142,21 @@ def test_standstill():
     assert env.reset()["state", "ego"][0, 3] == 5.0
 
 
+@pytest.mark.parametrize("compile", [False, True])
+def test_braking_at_standstill_stays_put_unless_reverse_is_allowed(compile):
+    scenario = free_road_goal(speed=0.0, goal=(900.0, 950.0), horizon=200)
+    env = HighwayEnv(bank(scenario), config=HighwayConfig(compile=compile), seed=0)
+    start = env.reset()["state", "ego"][0]  # the rear axle's position
+    outs = run_constant(env, [0.0, -11.5], 20)  # 2 s, before the standstill time ends the episode
+    assert len(outs) == 20
+    for out in outs:
+        assert torch.allclose(out["state", "ego"][0, :2], start[:2], atol=1e-6, rtol=0)
+        assert out["state", "ego"][0, 3].item() == 0.0
+    env = HighwayEnv(bank(scenario), config=HighwayConfig(allow_reverse=True), seed=0)
+    ego = run_constant(env, [0.0, -2.0], 10)[-1]["state", "ego"][0]
+    assert ego[3].item() == pytest.approx(-2.0) and (ego[0] - start[0]).item() == pytest.approx(-1.0, abs=1e-4)
+
+
 def test_offroad_when_steering_away():
     env = HighwayEnv(bank(free_road_goal(goal=(900.0, 950.0))), seed=0)
     outs = run_constant(env, [0.4, 0.0], 200)

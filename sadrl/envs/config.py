@@ -44,8 +44,9 @@ class HighwayConfig:
         standstill_speed: below this speed the ego counts as standing [m/s].
         standstill_time: standing longer than this, away from the goal, ends the episode [s].
         sensor_range: neighbours farther than this along the road are not observed [m].
-        allow_reverse: if False the ego's speed is kept at or above 0 (a braking command at
-            standstill does nothing); if True CommonRoad's ``v_min`` applies.
+        allow_reverse: if False the ego's speed is kept at or above 0 in every stage of the
+            integrator (a braking command at standstill does nothing, and the ego never moves
+            backwards); if True CommonRoad's ``v_min`` applies.
         invalid_action: what a NaN in the action does: ``"raise"`` (a ValueError naming the
             sub-envs) or ``"zero"`` (replaced by 0). Finite values beyond the bounds are
             always clipped to the action spec, then constrained by the vehicle model.

@@ -9,6 +9,11 @@ and its reference implementation ``vehiclemodels.vehicle_dynamics_ks``:
 with the steering and acceleration constraints applied to ``u`` inside the right-hand side,
 exactly as the reference does, and the parameters of CommonRoad vehicle type 2 (BMW 320i).
 Every function is pure and works on any leading batch shape, on any device.
+
+``allow_reverse=False`` (the simulator's default) keeps the speed at or above 0 in every RK4
+stage, not only at the end of the step: a stage whose speed would fall below 0 moves at speed 0
+and brakes no further, so braking at standstill leaves the vehicle where it is, and braking to a
+stop never moves it backwards along its heading.
 """
 
 from __future__ import annotations
@@ -76,13 +81,14 @@ VEHICLE_TYPE_2 = VehicleParams(
 )
 
 
-def constrain_controls(state: Tensor, control: Tensor, p: VehicleParams) -> Tensor:
+def constrain_controls(state: Tensor, control: Tensor, p: VehicleParams, v_min: float | None = None) -> Tensor:
     """Apply CommonRoad's steering and acceleration constraints.
 
     Args:
         state: ``(..., 5)`` KS state.
         control: ``(..., 2)`` requested ``[v_delta, a_long]``.
         p: vehicle parameters.
+        v_min: the least speed, in place of ``p.v_min`` (0: no reversing).
 
     Returns:
         ``(..., 2)`` the admissible controls (``steering_constraints`` and
@@ -95,30 +101,39 @@ def constrain_controls(state: Tensor, control: Tensor, p: VehicleParams) -> Tens
     v_delta = torch.where(blocked, torch.zeros_like(v_delta), v_delta.clamp(p.steer_rate_min, p.steer_rate_max))
     # Acceleration: power limit above v_switch, none beyond the speed limits.
     pos_limit = torch.where(v > p.v_switch, p.a_max * p.v_switch / v.clamp_min(p.v_switch), torch.full_like(v, p.a_max))
-    stopped = ((v <= p.v_min) & (acc <= 0)) | ((v >= p.v_max) & (acc >= 0))
+    stopped = ((v <= (p.v_min if v_min is None else v_min)) & (acc <= 0)) | ((v >= p.v_max) & (acc >= 0))
     acc = torch.where(stopped, torch.zeros_like(acc), torch.minimum(acc.clamp_min(-p.a_max), pos_limit))
     return torch.stack((v_delta, acc), dim=-1)
 
 
-def ks_derivative(state: Tensor, control: Tensor, p: VehicleParams) -> Tensor:
+def _forward_only(state: Tensor) -> Tensor:
+    """``state`` with its speed clamped at 0."""
+    return torch.cat((state[..., :3], state[..., 3:4].clamp_min(0.0), state[..., 4:]), dim=-1)
+
+
+def ks_derivative(state: Tensor, control: Tensor, p: VehicleParams, allow_reverse: bool = True) -> Tensor:
     """Right-hand side of the KS model, ``vehicle_dynamics_ks`` batched.
 
     Args:
         state: ``(..., 5)`` KS state.
         control: ``(..., 2)`` requested controls (constrained here, as the reference does).
         p: vehicle parameters.
+        allow_reverse: False: a speed below 0 counts as 0, and no braking below it.
 
     Returns:
         ``(..., 5)`` the state derivative.
     """
-    u = constrain_controls(state, control, p)
+    if not allow_reverse:
+        state = _forward_only(state)
+    u = constrain_controls(state, control, p, v_min=None if allow_reverse else max(p.v_min, 0.0))
     delta, v, psi = state[..., 2], state[..., 3], state[..., 4]
     return torch.stack(
         (v * torch.cos(psi), v * torch.sin(psi), u[..., 0], u[..., 1], v / p.wheelbase * torch.tan(delta)), dim=-1
     )
 
 
-def rk4_step(state: Tensor, control: Tensor, dt: float | Tensor, p: VehicleParams) -> Tensor:
+def rk4_step(state: Tensor, control: Tensor, dt: float | Tensor, p: VehicleParams,
+             allow_reverse: bool = True) -> Tensor:
     """One classical Runge-Kutta step of the KS model with the control held constant.
 
     Args:
@@ -126,12 +141,15 @@ def rk4_step(state: Tensor, control: Tensor, dt: float | Tensor, p: VehicleParam
         control: ``(..., 2)`` requested controls.
         dt: step size [s], a float or a tensor broadcastable to ``(..., 1)``.
         p: vehicle parameters.
+        allow_reverse: True: CommonRoad's ``p.v_min`` applies (the reference model). False: the
+            speed stays at or above 0 in every stage and in the result (see the module's notes).
 
     Returns:
         ``(..., 5)`` the state after ``dt``.
     """
-    k1 = ks_derivative(state, control, p)
-    k2 = ks_derivative(state + 0.5 * dt * k1, control, p)
-    k3 = ks_derivative(state + 0.5 * dt * k2, control, p)
-    k4 = ks_derivative(state + dt * k3, control, p)
-    return state + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    k1 = ks_derivative(state, control, p, allow_reverse)
+    k2 = ks_derivative(state + 0.5 * dt * k1, control, p, allow_reverse)
+    k3 = ks_derivative(state + 0.5 * dt * k2, control, p, allow_reverse)
+    k4 = ks_derivative(state + dt * k3, control, p, allow_reverse)
+    new = state + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return new if allow_reverse else _forward_only(new)

@@ -293,9 +293,7 @@ class HighwayEnv(EnvBase):
         spec = self.action_spec.space
         action = torch.maximum(torch.minimum(action, spec.high), spec.low)
         dt = bank.dt[scen]
-        new = rk4_step(ego, action, dt[:, None], cfg.vehicle)
-        if not cfg.allow_reverse:
-            new = torch.cat((new[:, :3], new[:, 3:4].clamp_min(0.0), new[:, 4:]), dim=-1)
+        new = rk4_step(ego, action, dt[:, None], cfg.vehicle, allow_reverse=cfg.allow_reverse)
         t = t + 1
         ev = self._evaluate(scen, t, new, hint, self._window_centre)
         accel = (new[:, 3] - ego[:, 3]) / dt
