@@ -15,18 +15,30 @@ from vehiclemodels.vehicle_dynamics_ks import vehicle_dynamics_ks  # noqa: E402
 DT, STEPS = 0.1, 100  # a 10 s rollout
 
 
-def _reference_rk4(x0, controls, p):
-    x = np.array(x0, dtype=np.float64)
+def _reference_rk4(x0, controls, p, dtype=np.float64):
+    """The reference right-hand side, RK4-integrated in ``dtype`` (float32: what a float32 rollout can reach)."""
+    dt, half, sixth = dtype(DT), dtype(0.5), dtype(1 / 6)
+    x = np.array(x0, dtype=dtype)
     out = [x.copy()]
     for u in controls:
-        f = lambda s: np.array(vehicle_dynamics_ks(s, u, p))  # noqa: E731
+        f = lambda s: np.array(vehicle_dynamics_ks(s, u, p), dtype=dtype)  # noqa: E731
         k1 = f(x)
-        k2 = f(x + 0.5 * DT * k1)
-        k3 = f(x + 0.5 * DT * k2)
-        k4 = f(x + DT * k3)
-        x = x + DT / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        k2 = f(x + half * dt * k1)
+        k3 = f(x + half * dt * k2)
+        k4 = f(x + dt * k3)
+        x = (x + dt * sixth * (k1 + 2 * k2 + 2 * k3 + k4)).astype(dtype)
         out.append(x.copy())
     return np.stack(out)
+
+
+def _float32_rollout(x0, controls):
+    """``rk4_step`` in float32 from ``x0`` (B, 5) under ``controls`` (B, STEPS, 2); (B, STEPS + 1, 5) float64."""
+    state = x0.to(torch.float32)
+    ours = [state]
+    for k in range(STEPS):
+        state = rk4_step(state, controls[:, k].to(torch.float32), DT, VEHICLE_TYPE_2)
+        ours.append(state)
+    return torch.stack(ours, dim=1).double().numpy()
 
 
 def _controls(batch, gen):
@@ -58,13 +70,7 @@ def test_batched_rollout_matches_reference_in_float32():
     x0[:, 3] = torch.linspace(0.5, 45.0, batch, dtype=torch.float64)  # below and above v_switch
     x0[:, 4] = (torch.rand(batch, generator=gen, dtype=torch.float64) * 2 - 1) * math.pi
     p = parameters_vehicle2()
-
-    state = x0.to(torch.float32)
-    ours = [state]
-    for k in range(STEPS):
-        state = rk4_step(state, controls[:, k].to(torch.float32), DT, VEHICLE_TYPE_2)
-        ours.append(state)
-    ours = torch.stack(ours, dim=1).double().numpy()
+    ours = _float32_rollout(x0, controls)
 
     for i in range(batch):
         ref = _reference_rk4(x0[i].numpy(), controls[i].numpy(), p)
@@ -136,22 +142,6 @@ def test_reversing_still_works_with_allow_reverse():
     assert state[0, 3].item() == pytest.approx(-2.0) and state[0, 0].item() == pytest.approx(-1.0)
 
 
-def _reference_rk4_float32(x0, controls, p):
-    """The reference right-hand side, RK4-integrated in float32 (what the float32 rollout can reach)."""
-    dt = np.float32(DT)
-    x = np.array(x0, dtype=np.float32)
-    out = [x.copy()]
-    for u in controls.astype(np.float32):
-        f = lambda s: np.array(vehicle_dynamics_ks(s, u, p), dtype=np.float32)  # noqa: E731
-        k1 = f(x)
-        k2 = f((x + np.float32(0.5) * dt * k1).astype(np.float32))
-        k3 = f((x + np.float32(0.5) * dt * k2).astype(np.float32))
-        k4 = f((x + dt * k3).astype(np.float32))
-        x = (x + dt / np.float32(6) * (k1 + 2 * k2 + 2 * k3 + k4)).astype(np.float32)
-        out.append(x.copy())
-    return np.stack(out)
-
-
 def test_full_steering_range_at_speed_matches_a_float32_reference():
     """Steering swept to its limits (+-1.066 rad) at 2 to 48 m/s for 10 s: float32 rounding
     reaches about 2 mm in position (1e-3 no longer holds), as much as in a plain float32 RK4 of the
@@ -166,16 +156,11 @@ def test_full_steering_range_at_speed_matches_a_float32_reference():
     x0 = torch.zeros(batch, 5, dtype=torch.float64)
     x0[:, 0] = torch.linspace(0.0, 90.0, batch, dtype=torch.float64)
     x0[:, 3] = torch.linspace(2.0, 48.0, batch, dtype=torch.float64)
-    state = x0.to(torch.float32)
-    ours = [state]
-    for k in range(STEPS):
-        state = rk4_step(state, controls[:, k].to(torch.float32), DT, VEHICLE_TYPE_2)
-        ours.append(state)
-    ours = torch.stack(ours, dim=1).double().numpy()
+    ours = _float32_rollout(x0, controls)
     worst, at_limit = 0.0, 0
     for i in range(batch):
         ref = _reference_rk4(x0[i].numpy(), controls[i].numpy(), p)
-        ref32 = _reference_rk4_float32(x0[i].numpy(), controls[i].numpy(), p)
+        ref32 = _reference_rk4(x0[i].numpy(), controls[i].numpy().astype(np.float32), p, np.float32)
         at_limit += np.abs(ref[:, 2]).max() > 1.0
         assert np.abs(ours[i] - ref32)[:, :2].max() < 1e-5
         err, err32 = np.abs(ours[i] - ref)[:, :2].max(), np.abs(ref32 - ref)[:, :2].max()
