@@ -130,9 +130,8 @@ def test_braking_to_a_stop_never_moves_backwards(v0, accel):
     states = torch.cat(states)
     s = _along_heading(states, 0.4)
     assert (s.diff() >= 0).all() and (states[:, 3] >= 0).all()
-    # the braking distance, and less than half a step at the initial speed more (the stop falls on a step end)
-    exact = v0 ** 2 / (2 * -accel)
-    assert states[-1, 3] == 0 and exact - 1e-9 <= s[-1] <= exact + v0 * DT / 2
+    # the braking distance, within half a step at the initial speed (the stop falls within the last step)
+    assert states[-1, 3] == 0 and s[-1].item() == pytest.approx(v0 ** 2 / (2 * -accel), abs=v0 * DT / 2)
 
 
 def test_reversing_still_works_with_allow_reverse():

@@ -11,9 +11,10 @@ exactly as the reference does, and the parameters of CommonRoad vehicle type 2 (
 Every function is pure and works on any leading batch shape, on any device.
 
 ``allow_reverse=False`` (the simulator's default) keeps the speed at or above 0 in every RK4
-stage, not only at the end of the step: a stage whose speed would fall below 0 moves at speed 0
-and brakes no further, so braking at standstill leaves the vehicle where it is, and braking to a
-stop never moves it backwards along its heading.
+stage, not only at the end of the step: a stage whose speed would fall below 0 stands (speed 0
+in its derivative), so braking at standstill leaves the vehicle where it is, and braking to a
+stop never moves it backwards along its heading. The acceleration keeps CommonRoad's
+constraints, so a step that brakes to exactly 0 ends at 0.
 """
 
 from __future__ import annotations
@@ -81,14 +82,13 @@ VEHICLE_TYPE_2 = VehicleParams(
 )
 
 
-def constrain_controls(state: Tensor, control: Tensor, p: VehicleParams, v_min: float | None = None) -> Tensor:
+def constrain_controls(state: Tensor, control: Tensor, p: VehicleParams) -> Tensor:
     """Apply CommonRoad's steering and acceleration constraints.
 
     Args:
         state: ``(..., 5)`` KS state.
         control: ``(..., 2)`` requested ``[v_delta, a_long]``.
         p: vehicle parameters.
-        v_min: the least speed, in place of ``p.v_min`` (0: no reversing).
 
     Returns:
         ``(..., 2)`` the admissible controls (``steering_constraints`` and
@@ -101,7 +101,7 @@ def constrain_controls(state: Tensor, control: Tensor, p: VehicleParams, v_min: 
     v_delta = torch.where(blocked, torch.zeros_like(v_delta), v_delta.clamp(p.steer_rate_min, p.steer_rate_max))
     # Acceleration: power limit above v_switch, none beyond the speed limits.
     pos_limit = torch.where(v > p.v_switch, p.a_max * p.v_switch / v.clamp_min(p.v_switch), torch.full_like(v, p.a_max))
-    stopped = ((v <= (p.v_min if v_min is None else v_min)) & (acc <= 0)) | ((v >= p.v_max) & (acc >= 0))
+    stopped = ((v <= p.v_min) & (acc <= 0)) | ((v >= p.v_max) & (acc >= 0))
     acc = torch.where(stopped, torch.zeros_like(acc), torch.minimum(acc.clamp_min(-p.a_max), pos_limit))
     return torch.stack((v_delta, acc), dim=-1)
 
@@ -118,14 +118,14 @@ def ks_derivative(state: Tensor, control: Tensor, p: VehicleParams, allow_revers
         state: ``(..., 5)`` KS state.
         control: ``(..., 2)`` requested controls (constrained here, as the reference does).
         p: vehicle parameters.
-        allow_reverse: False: a speed below 0 counts as 0, and no braking below it.
+        allow_reverse: False: a speed below 0 counts as 0 (the vehicle stands).
 
     Returns:
         ``(..., 5)`` the state derivative.
     """
     if not allow_reverse:
         state = _forward_only(state)
-    u = constrain_controls(state, control, p, v_min=None if allow_reverse else max(p.v_min, 0.0))
+    u = constrain_controls(state, control, p)
     delta, v, psi = state[..., 2], state[..., 3], state[..., 4]
     return torch.stack(
         (v * torch.cos(psi), v * torch.sin(psi), u[..., 0], u[..., 1], v / p.wheelbase * torch.tan(delta)), dim=-1
