@@ -9,6 +9,12 @@ and its reference implementation ``vehiclemodels.vehicle_dynamics_ks``:
 with the steering and acceleration constraints applied to ``u`` inside the right-hand side,
 exactly as the reference does, and the parameters of CommonRoad vehicle type 2 (BMW 320i).
 Every function is pure and works on any leading batch shape, on any device.
+
+``allow_reverse=False`` (the simulator's default) keeps the speed at or above 0 in every RK4
+stage, not only at the end of the step: a stage whose speed would fall below 0 stands (speed 0
+in its derivative), so braking at standstill leaves the vehicle where it is, and braking to a
+stop never moves it backwards along its heading. The acceleration keeps CommonRoad's
+constraints, so a step that brakes to exactly 0 ends at 0.
 """
 
 from __future__ import annotations
@@ -100,17 +106,25 @@ def constrain_controls(state: Tensor, control: Tensor, p: VehicleParams) -> Tens
     return torch.stack((v_delta, acc), dim=-1)
 
 
-def ks_derivative(state: Tensor, control: Tensor, p: VehicleParams) -> Tensor:
+def _forward_only(state: Tensor) -> Tensor:
+    """``state`` with its speed clamped at 0."""
+    return torch.cat((state[..., :3], state[..., 3:4].clamp_min(0.0), state[..., 4:]), dim=-1)
+
+
+def ks_derivative(state: Tensor, control: Tensor, p: VehicleParams, allow_reverse: bool = True) -> Tensor:
     """Right-hand side of the KS model, ``vehicle_dynamics_ks`` batched.
 
     Args:
         state: ``(..., 5)`` KS state.
         control: ``(..., 2)`` requested controls (constrained here, as the reference does).
         p: vehicle parameters.
+        allow_reverse: False: a speed below 0 counts as 0 (the vehicle stands).
 
     Returns:
         ``(..., 5)`` the state derivative.
     """
+    if not allow_reverse:
+        state = _forward_only(state)
     u = constrain_controls(state, control, p)
     delta, v, psi = state[..., 2], state[..., 3], state[..., 4]
     return torch.stack(
@@ -118,7 +132,8 @@ def ks_derivative(state: Tensor, control: Tensor, p: VehicleParams) -> Tensor:
     )
 
 
-def rk4_step(state: Tensor, control: Tensor, dt: float | Tensor, p: VehicleParams) -> Tensor:
+def rk4_step(state: Tensor, control: Tensor, dt: float | Tensor, p: VehicleParams,
+             allow_reverse: bool = True) -> Tensor:
     """One classical Runge-Kutta step of the KS model with the control held constant.
 
     Args:
@@ -126,12 +141,15 @@ def rk4_step(state: Tensor, control: Tensor, dt: float | Tensor, p: VehicleParam
         control: ``(..., 2)`` requested controls.
         dt: step size [s], a float or a tensor broadcastable to ``(..., 1)``.
         p: vehicle parameters.
+        allow_reverse: True: CommonRoad's ``p.v_min`` applies (the reference model). False: the
+            speed stays at or above 0 in every stage and in the result (see the module's notes).
 
     Returns:
         ``(..., 5)`` the state after ``dt``.
     """
-    k1 = ks_derivative(state, control, p)
-    k2 = ks_derivative(state + 0.5 * dt * k1, control, p)
-    k3 = ks_derivative(state + 0.5 * dt * k2, control, p)
-    k4 = ks_derivative(state + dt * k3, control, p)
-    return state + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    k1 = ks_derivative(state, control, p, allow_reverse)
+    k2 = ks_derivative(state + 0.5 * dt * k1, control, p, allow_reverse)
+    k3 = ks_derivative(state + 0.5 * dt * k2, control, p, allow_reverse)
+    k4 = ks_derivative(state + dt * k3, control, p, allow_reverse)
+    new = state + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return new if allow_reverse else _forward_only(new)
