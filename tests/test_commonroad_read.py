@@ -144,12 +144,11 @@ def test_entities_and_dtds_are_refused(tmp_path):
         read_commonroad(f)
 
 
-def test_files_above_the_size_bound_are_refused(tmp_path, monkeypatch):
+def test_files_above_the_size_bound_are_refused(tmp_path):
     f = tmp_path / "big.xml"
     f.write_text(MINIMAL)
-    monkeypatch.setattr(cr, "MAX_BYTES", 100)
     with pytest.raises(CommonRoadError, match=r"big.xml: \d+ bytes, above the limit of 100 bytes"):
-        read_commonroad(f)
+        read_commonroad(f, limits=cr.ReadLimits(max_bytes=100))
 
 
 def test_wrong_root_and_version(tmp_path):

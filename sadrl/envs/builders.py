@@ -14,7 +14,8 @@ from torch import Tensor
 
 from sadrl.envs.bank import ScenarioBank
 
-__all__ = ["Track", "Scenario", "straight_road", "arc_road", "follow_lane", "make_bank", "random_traffic_bank"]
+__all__ = ["Track", "Scenario", "straight_road", "arc_road", "follow_lane", "make_bank", "bank_nbytes",
+           "random_traffic_bank"]
 
 INF = float("inf")
 
@@ -117,6 +118,17 @@ def follow_lane(lane: Tensor, s0: float, v: float | Tensor, steps: int, dt: floa
     xy = lane[i] + frac * seg[i]
     yaw = torch.atan2(seg[i, 1], seg[i, 0])
     return Track(x=xy[:, 0], y=xy[:, 1], yaw=yaw, v=v, **size)
+
+
+def bank_nbytes(S: int, L: int, P: int, N: int, T: int, itemsize: int = 4) -> int:
+    """Bytes of the tensors :func:`make_bank` allocates for these sizes, with floats of ``itemsize`` bytes.
+
+    ``S`` scenarios, ``L`` lanes of ``P`` points, ``N`` vehicles (at least 1) over ``T`` steps
+    (the longest horizon plus one); bools take 1 byte, longs 8.
+    """
+    N = max(N, 1)
+    floats = S * (3 * L * P + 4 * N * T + 2 * N + 4 + 3 * 2 + 1)
+    return floats * itemsize + S * (L * P + N * T + L) + 8 * 2 * S
 
 
 def make_bank(scenarios: list[Scenario], dtype: torch.dtype = torch.float32) -> ScenarioBank:

@@ -11,6 +11,11 @@ distance along the road and the lanes it covers; time and speed intervals carry 
 orientation is not used (the lanes fix the driving direction). An obstacle that starts where
 the ego starts (some hand-made files record the ego as an obstacle too) is left out, with a
 warning that names it.
+
+What a conversion allocates is bounded by the limits the file was read under
+(:class:`~sadrl.envs.commonroad_limits.ReadLimits`, kept as ``sc.limits``): lanes of at most
+``max_lane_points`` points, and tensors of at most ``max_bank_bytes`` (checked before they are
+allocated). Lanes the bank cannot hold (bounds that touch, shorter than 1 m) are refused.
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from sadrl.envs.builders import Scenario, Track
+from sadrl.envs.builders import Scenario, Track, bank_nbytes
 from sadrl.envs.commonroad import CommonRoadError, CommonRoadScenario, Lanelet, Obstacle, _resample_polyline
 
 __all__ = ["scenario_from_commonroad", "commonroad_from_scenario", "extract_ego_scenarios", "split_by_recording", "resample_track", "chain_lanes"]
@@ -42,8 +47,30 @@ def _heading(p: np.ndarray, end: bool) -> float:
     return float(np.arctan2(d[1], d[0]))
 
 
+#: Entries of the (points x segments) arrays of one chunk of :func:`_project` and :func:`_point_in_polygon`.
+_CHUNK = 1 << 18
+
+#: Shortest lane [m], and narrowest [m] (shorter or narrower ones do not survive float32 in the bank).
+_MIN_LANE_LENGTH, _MIN_LANE_WIDTH = 1.0, 1e-3
+
+
+def _chunked(fn):
+    """Apply ``fn(pts, line)`` to chunks of ``pts`` so that its arrays hold at most ``_CHUNK`` entries."""
+    def run(pts: np.ndarray, line: np.ndarray):
+        step = max(1, _CHUNK // max(len(line), 1))
+        if len(pts) <= step:
+            return fn(pts, line)
+        parts = [fn(pts[i:i + step], line) for i in range(0, len(pts), step)]
+        return tuple(np.concatenate(p) for p in zip(*parts)) if isinstance(parts[0], tuple) else np.concatenate(parts)
+    return run
+
+
 def _point_in_polygon(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
     """Even-odd rule; ``pts`` ``(M, 2)``, ``poly`` ``(K, 2)``."""
+    return _chunked(_point_in_polygon_chunk)(pts, poly)
+
+
+def _point_in_polygon_chunk(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
     x, y = pts[:, 0:1], pts[:, 1:2]
     x0, y0 = poly[:, 0], poly[:, 1]
     x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
@@ -94,7 +121,9 @@ def chain_lanes(lanelets: dict[int, Lanelet], group: set[int]) -> list[list[int]
     return chains
 
 
-def _lane_polyline(lanelets: dict[int, Lanelet], chain: list[int], spacing: float) -> tuple[np.ndarray, np.ndarray]:
+def _lane_polyline(sc: CommonRoadScenario, chain: list[int], spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """Centre line and widths of a chain of lanelets, resampled ``spacing`` apart; refuses what the bank cannot hold."""
+    lanelets, where = sc.lanelets, f"{sc.path}: lane of lanelet(s) {chain}"
     pts, widths = [], []
     for k, lid in enumerate(chain):
         c, w = _centre_and_width(lanelets[lid])
@@ -107,13 +136,24 @@ def _lane_polyline(lanelets: dict[int, Lanelet], chain: list[int], spacing: floa
     keep = np.concatenate(([True], seg > 1e-6))
     pts, widths = pts[keep], widths[keep]
     s = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))))
+    if s[-1] < _MIN_LANE_LENGTH:
+        raise CommonRoadError(f"{where}: {s[-1]:.3g} m long, shorter than {_MIN_LANE_LENGTH:g} m")
+    if widths.min() < _MIN_LANE_WIDTH:
+        raise CommonRoadError(f"{where}: its bounds touch (width {widths.min():.3g} m)")
     n = max(2, int(np.ceil(s[-1] / spacing)) + 1)
+    if n > sc.limits.max_lane_points:
+        raise CommonRoadError(f"{where}: {n} points at spacing {spacing:g} m, above the limit of "
+                              f"{sc.limits.max_lane_points} (ReadLimits.max_lane_points)")
     t = np.linspace(0.0, s[-1], n)
     return np.stack([np.interp(t, s, pts[:, 0]), np.interp(t, s, pts[:, 1])], 1), np.interp(t, s, widths)
 
 
 def _project(line: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Arc length and signed offset (left positive) of points on a polyline (numpy, exact)."""
+    return _chunked(lambda p, _: _project_chunk(line, p))(pts, line[1:])
+
+
+def _project_chunk(line: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     a, b = line[:-1], line[1:]
     u = b - a
     length = np.linalg.norm(u, axis=1)
@@ -164,7 +204,10 @@ def _road(sc: CommonRoadScenario, x: float, y: float, spacing: float):
     """Lanes of the carriageway under ``(x, y)``, left to right: ``(lanes, chains, ref)``."""
     group = _carriageway(sc.lanelets, _ego_lanelet(sc, x, y))
     chains = chain_lanes(sc.lanelets, group)
-    lanes = [_lane_polyline(sc.lanelets, ch, spacing) for ch in chains]
+    lanes = []
+    for ch in chains:
+        lanes.append(_lane_polyline(sc, ch, spacing))
+        _check_bytes(sc, "its lanes", bank_nbytes(1, len(lanes), max(len(c) for c, _ in lanes), 0, 0, itemsize=8))
     ref = int(np.argmax([_polyline_length(c) for c, _ in lanes]))
     offsets = []
     for c, _ in lanes:
@@ -173,6 +216,13 @@ def _road(sc: CommonRoadScenario, x: float, y: float, spacing: float):
         offsets.append(float(np.median(d[inside] if inside.any() else d)))
     order = np.argsort(offsets)[::-1]  # left (positive offset) first
     return [lanes[i] for i in order], [chains[i] for i in order], int(np.flatnonzero(order == ref)[0])
+
+
+def _check_bytes(sc: CommonRoadScenario, what: str, nbytes: int):
+    """Refuse, before allocating them, tensors above ``sc.limits.max_bank_bytes``."""
+    if nbytes > sc.limits.max_bank_bytes:
+        raise CommonRoadError(f"{sc.path}: {what} would take {nbytes} bytes, above the limit of "
+                              f"{sc.limits.max_bank_bytes} bytes (ReadLimits.max_bank_bytes)")
 
 
 def _tracks(sc: CommonRoadScenario, t0: int, horizon: int, dt: float, ego_xy, skip: int | None = None):
@@ -229,6 +279,8 @@ def scenario_from_commonroad(sc: CommonRoadScenario, dt: float = 0.1, spacing: f
         raise CommonRoadError(f"{sc.path}: neither traffic nor a goal time interval sets a horizon")
     last = max(ends[0], t0 + 1)
     horizon = max(1, int(np.floor((last - t0) * sc.dt / dt + 1e-9)))
+    _check_bytes(sc, "the bank", bank_nbytes(1, len(lanes), max(len(c) for c, _ in lanes), len(sc.obstacles),
+                                             horizon + 1, itemsize=8))
     tracks = _tracks(sc, t0, horizon, dt, (pp.x, pp.y))
 
     # Goal: a stretch of road and the lanes it covers.
@@ -284,7 +336,7 @@ def extract_ego_scenarios(sc: CommonRoadScenario, dt: float = 0.1, spacing: floa
     Returns:
         One scenario per eligible vehicle, in the file's obstacle order.
     """
-    out = []
+    out, sizes = [], np.zeros(4, dtype=np.int64)  # the largest L, P, N, T so far, as make_bank pads them
     for ob in sc.obstacles:
         duration = (ob.time[-1] - ob.time[0]) * sc.dt
         if ob.role != "dynamic" or duration < min_duration:
@@ -294,6 +346,8 @@ def extract_ego_scenarios(sc: CommonRoadScenario, dt: float = 0.1, spacing: floa
         lanes, _, ref = _road(sc, ob.x[0], ob.y[0], spacing)
         t0 = int(ob.time[0])
         horizon = max(1, int(np.floor((duration + time_slack) / dt + 1e-9)))
+        sizes = np.maximum(sizes, [len(lanes), max(len(c) for c, _ in lanes), len(sc.obstacles) - 1, horizon + 1])
+        _check_bytes(sc, f"the bank of {len(out) + 1} egos", bank_nbytes(len(out) + 1, *sizes.tolist(), itemsize=8))
         s_end, _ = _project(lanes[ref][0], np.array([[ob.x[-1], ob.y[-1]]]))
         to_t = lambda a: torch.as_tensor(a, dtype=torch.float64)  # noqa: E731
         out.append(Scenario(
