@@ -448,7 +448,7 @@ def read_commonroad(path: str | os.PathLike, limits: ReadLimits = DEFAULT_LIMITS
             r.fail(el, f"duplicate lanelet id {lanelet.id}")
         lanelets[lanelet.id] = lanelet
     skipped: list[str] = []
-    obstacles = []
+    obstacles, ids = [], set()
     for k, el in enumerate(root.iterchildren("dynamicObstacle", "staticObstacle", "obstacle")):
         if k == limits.max_obstacles:
             r.fail(el, f"more than {limits.max_obstacles} obstacles (ReadLimits.max_obstacles)")
@@ -460,6 +460,9 @@ def read_commonroad(path: str | os.PathLike, limits: ReadLimits = DEFAULT_LIMITS
                 r.fail(el, f"role {role[:40]!r}, expected 'dynamic' or 'static'")
         ob = _obstacle(r, el, role, skipped)
         if ob is not None:
+            if ob.id in ids:
+                r.fail(el, f"duplicate obstacle id {ob.id}")
+            ids.add(ob.id)
             obstacles.append(ob)
     problems = [_planning_problem(r, el) for el in root.findall("planningProblem")]
     return CommonRoadScenario(
