@@ -5,12 +5,13 @@ largest of each is given per field). :func:`~sadrl.envs.commonroad.read_commonro
 (``limits=``) and keeps it on the scenario it returns, so that the conversion to a bank
 (:mod:`sadrl.scenarios.from_commonroad`) applies the same limits to what it allocates.
 
-What a file may cost is bounded as follows: the reader holds the file's bytes (at most
-``max_bytes``) and lxml's tree of at most ``max_tags`` elements and attributes (about 250 bytes
-each with their text, so about 250 MB at the default); the arrays it builds hold one float per
-number of the file. A conversion's tensors (the scenarios and their padded bank) take at most
-``max_bank_bytes`` counted at 8 bytes per number, so a float32 bank of one file takes at most
-half of it.
+What a file may cost is bounded as follows. Reading holds the file's bytes (at most
+``max_bytes``), lxml's tree of at most ``max_tags`` elements and attributes with their text
+(120 to 230 bytes per element or attribute) and the arrays read from it: about
+``2 * max_bytes + 300 * max_tags`` bytes, 430 MB at the defaults (a file of goal circles at the
+tag limit measured 267 bytes per tag). A conversion checks, before allocating them, that the
+bank make_bank would pad its scenarios into takes at most ``max_bank_bytes`` counted at 8 bytes
+per number: the scenarios' own float64 tensors take no more, and the float32 bank half of it.
 """
 
 from __future__ import annotations
@@ -53,10 +54,10 @@ class ReadLimits:
         min_vehicle_size, max_vehicle_size: range of an obstacle's length and width [m]
             (1.34 to 160 m).
         max_lane_points: points of one lane of the bank after resampling at the conversion's
-            spacing (157 at 4 m).
+            spacing (136 at 4 m).
         max_bank_bytes: the tensors of one conversion (scenario_from_commonroad, or all the
             egos of extract_ego_scenarios, padded as make_bank pads them) at 8 bytes per number
-            [bytes] (2.6 MB).
+            [bytes] (10.3 MB).
     """
 
     max_bytes: int = 64 * 2**20

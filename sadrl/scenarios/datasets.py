@@ -30,7 +30,7 @@ import torch
 
 from sadrl.envs.bank import ScenarioBank
 from sadrl.envs.builders import Scenario, make_bank
-from sadrl.envs.commonroad import commonroad_xml, read_commonroad
+from sadrl.envs.commonroad import DEFAULT_LIMITS, ReadLimits, commonroad_xml, read_commonroad
 from sadrl.envs.metrics import Termination
 from sadrl.io import STDERR, atomic_write_bytes, atomic_write_json
 from sadrl.scenarios.from_commonroad import (
@@ -354,7 +354,7 @@ def _maintain_shares(scenarios: list[Scenario]) -> dict[str, float]:
 
 def build_real_road_set(out: str | os.PathLike, recordings: list, test_share: float = 0.15, seed: int = 0,
                         dt: float = 0.1, overwrite: bool = False, stream=STDERR,
-                        max_speed_change: float | None = None) -> dict:
+                        max_speed_change: float | None = None, limits: ReadLimits = DEFAULT_LIMITS) -> dict:
     """Ego-centric scenarios from CommonRoad recordings, split by recording, written as a set.
 
     Each recording feeds either train or test (:func:`split_by_recording`); every vehicle recorded
@@ -362,6 +362,7 @@ def build_real_road_set(out: str | os.PathLike, recordings: list, test_share: fl
     those of near-constant speed); infeasible ones are dropped and counted. The manifest also
     reports how "maintain" ends in each split (``maintain_shares``) and in each recording
     (``per_recording``: egos, mean initial ego speed, maintain shares), the calibration figure.
+    Recordings are read under ``limits`` (:class:`~sadrl.envs.commonroad_limits.ReadLimits`).
     """
     import warnings
 
@@ -373,7 +374,8 @@ def build_real_road_set(out: str | os.PathLike, recordings: list, test_share: fl
             for i, path in enumerate(files):
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
-                    egos = extract_ego_scenarios(read_commonroad(path), dt=dt, max_speed_change=max_speed_change)
+                    egos = extract_ego_scenarios(read_commonroad(path, limits=limits), dt=dt,
+                                                 max_speed_change=max_speed_change)
                 ok = [sc for sc in egos if not feasibility_problems(sc)]
                 dropped += len(egos) - len(ok)
                 kept += ok
