@@ -1,11 +1,9 @@
 """Fuzzing the CommonRoad reader: every mutated file is refused with a CommonRoadError or becomes a valid bank."""
 
-import random
+import re
 from collections import Counter
 
-import pytest
-
-from sadrl.envs.commonroad_fuzz import KINDS, MARKER, check, fuzz, mutate
+from sadrl.envs.commonroad_fuzz import KINDS, MARKER, check, fuzz, hostile_doctypes, xinclude
 from sadrl.envs.commonroad_limits import DEFAULT_LIMITS
 
 from .test_commonroad_read import MINIMAL, SHARED, needs_shared
@@ -42,21 +40,13 @@ def test_fuzzed_shared_recordings(tmp_path):
     assert sum(n for (_, o), n in outcomes.items() if o == "loaded") > 30
 
 
-@pytest.mark.parametrize("kind", ["dtd", "xinclude"])
-def test_hostile_declarations_and_includes_read_nothing_they_point_at(tmp_path, kind):
-    marker = tmp_path / "marker.txt"
+def test_hostile_declarations_are_refused_and_includes_read_nothing(tmp_path):
+    marker, f = tmp_path / "marker.txt", tmp_path / "h.xml"
     marker.write_text(MARKER)
-    seen = set()
-    for i in range(200):
-        rng = random.Random(i)
-        got, data = mutate(MINIMAL.encode(), rng, marker)
-        if got != kind:
-            continue
-        f = tmp_path / "h.xml"
-        f.write_bytes(data)
+    for dtd, ref in hostile_doctypes(marker):
+        f.write_bytes(dtd + b"\n" + MINIMAL.encode().replace(b"<type>", b"<type>" + ref))
         out = check(f)
-        seen.add(data.split(b"\n", 1)[0][:40])
-        assert out.outcome == ("CommonRoadError" if kind == "dtd" else "loaded"), out.detail
-        if kind == "dtd":
-            assert "document type declaration is not allowed" in out.detail or "malformed XML" in out.detail
-    assert len(seen) >= 2 if kind == "dtd" else seen
+        assert out.outcome == "CommonRoadError" and str(f) in out.detail, out
+        assert re.search("document type declaration is not allowed|entity amplification", out.detail), out
+    f.write_bytes(MINIMAL.encode().replace(b"<type>", b"<type>" + xinclude(marker)))
+    assert check(f).outcome == "loaded"  # the include is left as an unknown element; nothing is read from it

@@ -27,7 +27,7 @@ from lxml import etree
 from sadrl.envs.commonroad import CommonRoadError, read_commonroad
 from sadrl.envs.commonroad_limits import DEFAULT_LIMITS, ReadLimits
 
-__all__ = ["HOSTILE_NUMBERS", "KINDS", "MARKER", "Outcome", "mutate", "check", "fuzz"]
+__all__ = ["HOSTILE_NUMBERS", "KINDS", "MARKER", "Outcome", "hostile_doctypes", "xinclude", "mutate", "check", "fuzz"]
 
 HOSTILE_NUMBERS = [
     "inf", "-inf", "nan", "-NaN", "1e309", "-1e309", "1e308", "-1e308", "1e30", "3.5e38", "1e18", "-1e18", "1e9",
@@ -41,7 +41,7 @@ _NUMERIC = etree.XPath("//*[not(*) and string(number(normalize-space(text()))) !
 _ATTRS = ("timeStepSize", "id", "ref", "commonRoadVersion", "drivingDir", "benchmarkID")
 
 
-def _dtds(marker: Path) -> list[tuple[bytes, bytes]]:
+def hostile_doctypes(marker: Path) -> list[tuple[bytes, bytes]]:
     """Hostile document type declarations, each with what a ``<type>`` then holds."""
     uri = marker.resolve().as_uri()
     laughs = "".join(f'<!ENTITY l{i} "{f"&l{i - 1};" * 10}">' for i in range(1, 10))
@@ -52,6 +52,12 @@ def _dtds(marker: Path) -> list[tuple[bytes, bytes]]:
         (b'<!DOCTYPE commonRoad SYSTEM "http://127.0.0.1:9/commonroad.dtd">', b""),  # an external DTD, network
         (f'<!DOCTYPE commonRoad SYSTEM "{uri}">'.encode(), b""),  # an external DTD, a local file
     ]
+
+
+def xinclude(marker: Path) -> bytes:
+    """An XInclude of the marker file as text."""
+    return (f'<xi:include xmlns:xi="http://www.w3.org/2001/XInclude" href="{marker.resolve().as_uri()}" '
+            'parse="text"/>').encode()
 
 
 def _root_start(data: bytes) -> int:
@@ -109,12 +115,10 @@ def mutate(data: bytes, rng: random.Random, marker: Path) -> tuple[str, bytes]:
         return kind, _deep(data, rng)
     if kind == "dtd":
         start = _root_start(data)
-        dtd, ref = rng.choice(_dtds(marker))
+        dtd, ref = rng.choice(hostile_doctypes(marker))
         return kind, (data[:start] + dtd + b"\n" + data[start:]).replace(b"<type>", b"<type>" + ref, 1)
     if kind == "xinclude":
-        inc = (f'<xi:include xmlns:xi="http://www.w3.org/2001/XInclude" href="{marker.resolve().as_uri()}" '
-               'parse="text"/>').encode()
-        return kind, data.replace(b"<type>", b"<type>" + inc, 1)
+        return kind, data.replace(b"<type>", b"<type>" + xinclude(marker), 1)
     return kind, _tree_mutation(data, rng, kind)
 
 
