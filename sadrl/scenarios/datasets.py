@@ -30,7 +30,7 @@ import torch
 
 from sadrl.envs.bank import ScenarioBank
 from sadrl.envs.builders import Scenario, make_bank
-from sadrl.envs.commonroad import commonroad_xml, read_commonroad
+from sadrl.envs.commonroad import DEFAULT_LIMITS, ReadLimits, commonroad_xml, read_commonroad
 from sadrl.envs.metrics import Termination
 from sadrl.io import STDERR, atomic_write_bytes, atomic_write_json, make_temp_dir
 from sadrl.scenarios.from_commonroad import (
@@ -358,7 +358,8 @@ def _maintain_shares(scenarios: list[Scenario]) -> dict[str, float]:
 
 def build_real_road_set(out: str | os.PathLike, recordings: list, test_share: float = 0.15, seed: int = 0,
                         dt: float = 0.1, overwrite: bool = False, stream=STDERR,
-                        max_speed_change: float | None = None, strict: bool = False) -> dict:
+                        max_speed_change: float | None = None, strict: bool = False,
+                        limits: ReadLimits = DEFAULT_LIMITS) -> dict:
     """Ego-centric scenarios from CommonRoad recordings, split by recording, written as a set.
 
     Each recording that reads feeds either train or test (:func:`split_by_recording`); every
@@ -371,7 +372,8 @@ def build_real_road_set(out: str | os.PathLike, recordings: list, test_share: fl
     A recording that does not read (:class:`~sadrl.envs.commonroad.CommonRoadError`, a file
     error) is skipped: named with the reason in the manifest (``skipped``: ``[{"file", "error"}]``)
     and, one line per file, on ``stream``; the others are split as if it were not there. With
-    ``strict`` its error is raised instead, and nothing is written.
+    ``strict`` its error is raised instead, and nothing is written. Recordings are read under
+    ``limits`` (:class:`~sadrl.envs.commonroad_limits.ReadLimits`).
     """
     import warnings
 
@@ -384,7 +386,7 @@ def build_real_road_set(out: str | os.PathLike, recordings: list, test_share: fl
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
-                    recording = read_commonroad(path)
+                    recording = read_commonroad(path, limits=limits)
             except (CommonRoadError, OSError) as e:
                 if strict:
                     if stream is not None and i:  # the error's line after the progress bar's
