@@ -232,7 +232,7 @@ def test_cli_build_and_the_default_set(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("SADRL_DATA", str(tmp_path / "data"))
     monkeypatch.setattr(ds, "DEFAULT_SIZES", {"A": (1, 1)})
     folder = ds.ensure_default_set(stream=None)
-    assert folder == tmp_path / "data" / "default-v3" and (folder / "manifest.json").exists()
+    assert folder == tmp_path / "data" / "default-v4" and (folder / "manifest.json").exists()
     assert ds.ensure_default_set(stream=None) == folder  # built once
 
 

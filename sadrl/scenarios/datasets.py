@@ -473,9 +473,9 @@ def _write_cache(root: Path, kinds: list[str], bank: ScenarioBank, dt: float) ->
 
 
 def default_set_dir() -> Path:
-    """Where the embedded default set lives: ``$SADRL_DATA/default-v3`` or ``~/.cache/sadrl/default-v3``."""
+    """Where the embedded default set lives: ``$SADRL_DATA/default-v4`` or ``~/.cache/sadrl/default-v4``."""
     base = Path(os.environ.get("SADRL_DATA", Path.home() / ".cache" / "sadrl"))
-    return base / "default-v3"
+    return base / "default-v4"
 
 
 def ensure_default_set(stream=STDERR) -> Path:
