@@ -117,7 +117,46 @@ def a2c_bench_table() -> str:
     return "\n".join(lines)
 
 
-TABLES = {"real-road": real_road_table, "bench-a2c": a2c_bench_table, "bench-env": lambda: bench_table("env"), "default-set": default_set_table,
+def learner_table(name: str = "sweep") -> str:
+    """G per test type: each A2C setting's mean and min-max over seeds, the baselines beside them."""
+    f = ROOT / "results" / "learner" / f"{name}.json"
+    if not f.exists():
+        return f"_No results yet: run `python scripts/learner_sweep.py --json results/learner/{name}.json`._"
+    data = json.loads(f.read_text())
+    kinds = list(next(iter(data["baselines"].values())))
+    episodes = {k: v["episodes"] for k, v in next(iter(data["baselines"].values())).items()}
+    lines = ["| policy | seeds | " + " | ".join(f"{k} ({episodes[k]})" for k in kinds)
+             + " | collisions, all types | optimiser steps | wall [s] |",
+             "|---|---:|" + "---:|" * len(kinds) + "---:|---:|---:|"]
+    settings: dict[str, list] = {}
+    for run in data["runs"]:
+        settings.setdefault(run["setting"], []).append(run)
+    for label, runs in settings.items():
+        cells = []
+        for k in kinds:
+            g = [100 * r["test"][k]["shares"]["goal_reached"] for r in runs]
+            cells.append(f"{sum(g) / len(g):.0f} ({min(g):.0f}–{max(g):.0f})")
+        coll = [100 * sum(r["test"][k]["shares"]["collision"] * r["test"][k]["episodes"] for k in kinds)
+                / sum(r["test"][k]["episodes"] for k in kinds) for r in runs]
+        steps = sum(r["optimiser_steps"] for r in runs) / len(runs)
+        wall = sum(r["wall_s"] for r in runs) / len(runs)
+        lines.append(f"| A2C, {label} | {len(runs)} | " + " | ".join(cells)
+                     + f" | {sum(coll) / len(coll):.1f} % | {steps:,.0f} | {wall:.0f} |")
+    for policy, result in data["baselines"].items():
+        cells = [f"{100 * result[k]['shares']['goal_reached']:.0f}" for k in kinds]
+        coll = 100 * sum(result[k]["shares"]["collision"] * result[k]["episodes"] for k in kinds) / sum(
+            result[k]["episodes"] for k in kinds)
+        lines.append(f"| {policy} | | " + " | ".join(cells) + f" | {coll:.1f} % | | |")
+    m = data["machine"]
+    lines.append("")
+    lines.append(f"G in % on the test sets `{'`, `'.join(Path(s).name for s in data['sets'])}` (scenarios per type in "
+                 f"brackets); trained rows: mean (lowest–highest) over the seeds, 10^6 frames each on the default "
+                 f"set; wall clock per run from start to exit. Measured on {m['cpu']}, {m['cores']} cores, torch "
+                 f"{m['torch']}; command `python scripts/learner_sweep.py`.")
+    return "\n".join(lines)
+
+
+TABLES = {"learner": learner_table, "real-road": real_road_table, "bench-a2c": a2c_bench_table, "bench-env": lambda: bench_table("env"), "default-set": default_set_table,
           "bench-stack": lambda: bench_table("stack"), "baselines": baselines_table}
 
 

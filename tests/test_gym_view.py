@@ -88,3 +88,20 @@ def test_hierarchical_view_passes_the_checker_and_publishes_the_mask(traffic):
         if terminated or truncated:
             obs, info = env.reset()
     assert intervened > 0
+
+
+def test_a_hierarchical_gym_step_is_one_decision():
+    from sadrl.modules.gym_view import HighwayOptionsGymEnv
+    from sadrl.modules.options import OptionConfig, option_index
+
+    free = bank(free_road_goal(speed=20.0, goal=(800.0, 900.0), horizon=200))
+    keep, left = option_index("keep_lane", "maintain"), option_index("change_left", "maintain")
+    env = HighwayOptionsGymEnv(free, options=OptionConfig(decision_period=1.0))
+    env.reset(seed=0)
+    assert env.step(keep)[4]["steps"] == 10  # held for its 1 s period
+    obs, _, _, _, info = env.step(left)  # a lane change runs until the pilot ends it: 4 s
+    assert info["steps"] == 40 and info["executed_option"] == left
+    assert round(float(obs["ego"][3]) * 2) == 0  # in the left lane now (lane index 0 of 3)
+    flat = HighwayOptionsGymEnv(free, options=OptionConfig(decision_period=0.1))
+    flat.reset(seed=0)
+    assert flat.step(left)[4]["steps"] == 1

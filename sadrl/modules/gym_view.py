@@ -1,7 +1,11 @@
 """A gymnasium view of the hierarchical environment: ``Discrete(12)`` options, the mask included.
 
 ``gymnasium.make("sadrl/HighwayOptions-v0")`` gives one sub-env whose action is an option
-index; the pilot and the shield run inside. The shield's mask is in the observation
+index; the pilot and the shield run inside. One ``step`` is one decision: the option runs, at
+the simulator's 0.1 s, until the decision rule (:mod:`sadrl.modules.decisions`) calls for the
+next decision or the episode ends; the reward is the sum over those steps and
+``info["steps"]`` their number. ``options=OptionConfig(decision_period=0.1)`` steps 0.1 s at a
+time. The shield's mask is in the observation
 (``"action_mask"``, ``MultiBinary(12)``), in ``info["action_mask"]`` and from
 :meth:`HighwayOptionsGymEnv.action_masks` (the method sb3-contrib's ``MaskablePPO`` calls).
 """
@@ -18,6 +22,7 @@ from sadrl.envs.bank import ScenarioBank
 from sadrl.envs.config import HighwayConfig
 from sadrl.envs.gym_view import observation_space
 from sadrl.envs.metrics import Termination
+from sadrl.modules.decisions import DecisionRule
 from sadrl.modules.hierarchy import make_env
 from sadrl.modules.options import NUM_OPTIONS, OptionConfig
 from sadrl.modules.shield import ShieldConfig
@@ -40,7 +45,8 @@ class HighwayOptionsGymEnv(gym.Env):
         shield: the shield's thresholds (``ShieldConfig(enabled=False)``: no shield).
 
     ``info`` holds ``"termination"`` (the reason's name), ``"action_mask"`` (bool, 12),
-    ``"shield_intervened"`` and ``"executed_option"`` (what the pilot executed).
+    ``"shield_intervened"`` (at any of the steps), ``"executed_option"`` (what the pilot executed
+    last) and ``"steps"`` (simulator steps the option ran).
     """
 
     metadata = {"render_modes": []}
@@ -53,6 +59,7 @@ class HighwayOptionsGymEnv(gym.Env):
 
             bank = random_traffic_bank(32, seed=0)
         self.env, self.pilot = make_env(bank, 1, config, device, seed, options, shield)
+        self.rule = DecisionRule(self.pilot.options.decision_period, self.pilot.dt)
         base = observation_space(self.env.base_env)
         self.observation_space = spaces.Dict({**base.spaces, "action_mask": spaces.MultiBinary(NUM_OPTIONS)})
         self.action_space = spaces.Discrete(NUM_OPTIONS)
@@ -82,12 +89,23 @@ class HighwayOptionsGymEnv(gym.Env):
         option = int(np.asarray(action).reshape(()))
         if not 0 <= option < NUM_OPTIONS:
             raise ValueError(f"HighwayOptionsGymEnv.step: option {option} outside [0, {NUM_OPTIONS})")
-        self._td["option"] = torch.tensor([option], device=self.env.device)
-        out = self.env.step(self.pilot(self._td))
-        nxt = out["next"]
-        self._td = step_mdp(out, keep_other=True)
+        proposal = torch.tensor([option], device=self.env.device)
+        reward, steps, intervened = 0.0, 0, False
+        while True:  # the option runs until the next decision or the end of the episode
+            self._td["option"] = proposal
+            out = self.env.step(self.pilot(self.rule(self._td)))
+            nxt = out["next"]
+            reward, steps = reward + float(nxt["reward"][0, 0]), steps + 1
+            intervened = intervened or bool(nxt["shield_intervened"][0])
+            self._td = step_mdp(out, keep_other=True)
+            if bool(nxt["done"][0, 0]) or self._decides_next(proposal):
+                break
         info = {"termination": Termination(int(nxt["termination"][0])).label, "action_mask": self.action_masks(),
-                "shield_intervened": bool(nxt["shield_intervened"][0]),
-                "executed_option": int(nxt["executed_option"][0])}
-        return (self._obs(nxt), float(nxt["reward"][0, 0]), bool(nxt["terminated"][0, 0]),
-                bool(nxt["truncated"][0, 0]), info)
+                "shield_intervened": intervened, "executed_option": int(nxt["executed_option"][0]), "steps": steps}
+        return (self._obs(nxt), reward, bool(nxt["terminated"][0, 0]), bool(nxt["truncated"][0, 0]), info)
+
+    def _decides_next(self, proposal: torch.Tensor) -> bool:
+        """Whether the decision rule would choose anew at the current state."""
+        probe = self._td.select(*(k for k in self.rule.in_keys if k in self._td.keys(True))).clone()
+        probe["option"] = proposal
+        return bool(self.rule(probe)["decision"][0])
