@@ -21,7 +21,8 @@ from sadrl.io import STDOUT, atomic_write_bytes
 #: The trainers' YAML configs (``sadrl/configs`` links to the repository's top-level ``configs/``; wheels carry them).
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
-__all__ = ["CONFIGS", "policy_statistics", "RunSetup", "TrainingLoop", "setup", "entry_point", "check_keys", "scenario_banks", "make_logger", "EpisodeStats", "Monitor", "save_checkpoint",
+__all__ = ["CONFIGS", "policy_statistics", "RunSetup", "TrainingLoop", "setup", "entry_point", "check_keys",
+           "check_values", "scenario_banks", "make_logger", "EpisodeStats", "Monitor", "save_checkpoint",
            "load_checkpoint", "CheckpointError"]
 
 
@@ -48,6 +49,59 @@ def check_keys(cfg: DictConfig, defaults: DictConfig, where: str = "") -> None:
                 raise ValueError(f"config: {name} expects {type(ref).__name__}, got {value!r}")
 
 
+#: Whole-number keys of every trainer and their least values (None: any).
+_WHOLE = {"seed": None, "threads": 1, "env.batch_size": 1, "collector.total_frames": 1, "collector.frames_per_batch": 1,
+          "eval.interval_frames": 1, "checkpoint.interval_frames": 1, "logger.window": 1}
+#: Whole-number keys of some trainers (PPO, DQN, QR-DQN), checked where the config has them.
+_WHOLE_IF_THERE = {"loss.epochs": 1, "loss.minibatch_size": 1, "loss.updates_per_batch": 1, "buffer.size": 1,
+                   "buffer.batch_size": 1, "buffer.learn_start": 0, "explore.annealing_frames": 1,
+                   "network.quantiles": 1}
+_BACKENDS = ("wandb", "csv", "none")
+
+
+def _whole(cfg: DictConfig, key: str, least: int | None) -> int:
+    """``cfg``'s value at ``key`` as an int: a whole number (``1e6`` too) of at least ``least``."""
+    value = OmegaConf.select(cfg, key)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not float(value).is_integer():
+        raise ValueError(f"config: {key} must be a whole number, got {value!r}")
+    if least is not None and value < least:
+        raise ValueError(f"config: {key} must be >= {least}, got {value!r}")
+    return int(value)
+
+
+def _check_device(device) -> None:
+    try:
+        device = torch.device(str(device))
+    except (RuntimeError, ValueError):
+        raise ValueError(f"config: device: not a torch device: {device!r}") from None
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"config: device={device}: CUDA is not available "
+                         f"({'no GPU found' if torch.version.cuda else 'this torch build has no CUDA'})")
+    if device.type == "cuda" and device.index is not None and device.index >= torch.cuda.device_count():
+        raise ValueError(f"config: device={device}: there are {torch.cuda.device_count()} CUDA devices")
+
+
+def check_values(cfg: DictConfig) -> None:
+    """Raise a ValueError naming the first value of ``cfg`` out of range (after :func:`check_keys`)."""
+    numbers = {key: _whole(cfg, key, least) for key, least in _WHOLE.items()}
+    for key, least in _WHOLE_IF_THERE.items():
+        if OmegaConf.select(cfg, key) is not None:
+            _whole(cfg, key, least)
+    per_batch, batch = numbers["collector.frames_per_batch"], numbers["env.batch_size"]
+    if per_batch % batch:
+        raise ValueError(f"config: collector.frames_per_batch ({per_batch}) must be a multiple of env.batch_size "
+                         f"({batch}), e.g. {-(-per_batch // batch) * batch}")
+    period = OmegaConf.select(cfg, "options.decision_period")
+    if isinstance(period, bool) or not isinstance(period, (int, float)) or period < 0:
+        raise ValueError(f"config: options.decision_period must be >= 0 [s], got {period!r}")
+    backend = OmegaConf.select(cfg, "logger.backend")
+    if backend not in _BACKENDS:
+        raise ValueError(f"config: logger.backend must be wandb, csv or none, got {backend!r}")
+    if not OmegaConf.select(cfg, "scenarios.source"):
+        raise ValueError("config: scenarios.source must be set (default, random or a scenario set folder)")
+    _check_device(cfg.device)
+
+
 def scenario_banks(cfg: DictConfig) -> tuple[ScenarioBank, ScenarioBank]:
     """``(train, test)`` banks for ``cfg.scenarios``: the default set, a random-traffic bank, or a set folder.
 
@@ -70,10 +124,13 @@ def scenario_banks(cfg: DictConfig) -> tuple[ScenarioBank, ScenarioBank]:
     return banks[0], banks[1]
 
 
-def make_logger(cfg: DictConfig, name: str):
+def make_logger(cfg: DictConfig, name: str, run_id: str | None = None):
     """A TorchRL logger for ``cfg.logger.backend`` (``wandb``, ``csv``) or None for ``none``.
 
-    wandb runs offline unless ``WANDB_MODE=online`` and a login exist, so a run never waits.
+    The CSV logger appends to ``cfg.dir/name`` when it exists (a resumed run); wandb continues
+    the run ``run_id`` when given (``resume="allow"``). wandb runs offline unless
+    ``WANDB_MODE=online``, and with no login (``WANDB_API_KEY`` or an entry in the netrc file) it
+    says so in one line and runs offline too, so a run never waits.
     """
     backend = str(cfg.backend)
     if backend == "none":
@@ -86,14 +143,33 @@ def make_logger(cfg: DictConfig, name: str):
         from torchrl.record.loggers import WandbLogger
 
         online = os.environ.get("WANDB_MODE") == "online"
-        os.environ.setdefault("WANDB_MODE", "offline")
-        Path(cfg.dir).mkdir(parents=True, exist_ok=True)
-        logger = WandbLogger(exp_name=name, offline=not online, save_dir=str(cfg.dir), project=str(cfg.project))
-        if not online:
-            print(f"wandb: offline run under {cfg.dir}/wandb; upload it with `wandb sync {cfg.dir}/wandb/offline-run-*`",
+        offline = f"offline run under {cfg.dir}/wandb; upload it with `wandb sync {cfg.dir}/wandb/offline-run-*`"
+        if online and not _wandb_login():
+            online = False
+            os.environ["WANDB_MODE"] = "offline"
+            print(f"wandb: WANDB_MODE=online but no wandb login (WANDB_API_KEY or `wandb login`): {offline}",
                   file=sys.stderr)
-        return logger
+        elif not online:
+            os.environ.setdefault("WANDB_MODE", "offline")
+            print(f"wandb: {offline}", file=sys.stderr)
+        Path(cfg.dir).mkdir(parents=True, exist_ok=True)
+        return WandbLogger(exp_name=name, offline=not online, save_dir=str(cfg.dir), project=str(cfg.project),
+                           id=run_id)
     raise ValueError(f"config: logger.backend must be wandb, csv or none, got {backend!r}")
+
+
+def _wandb_login() -> bool:
+    """Whether wandb has an API key: ``WANDB_API_KEY``, or the netrc entry ``wandb login`` writes."""
+    import netrc
+    from urllib.parse import urlparse
+
+    if os.environ.get("WANDB_API_KEY"):
+        return True
+    host = urlparse(os.environ.get("WANDB_BASE_URL", "https://api.wandb.ai")).hostname
+    try:
+        return netrc.netrc(os.environ.get("NETRC")).authenticators(host) is not None
+    except (OSError, netrc.NetrcParseError):
+        return False
 
 
 @torch.no_grad()
@@ -208,16 +284,21 @@ def setup(cfg: DictConfig, algo: str) -> RunSetup:
     from sadrl.modules.shield import ShieldConfig
 
     check_keys(cfg, OmegaConf.load(CONFIGS / f"{algo}.yaml"))
-    torch.manual_seed(cfg.seed)
+    check_values(cfg)
+    resume = _resumed(cfg.resume, algo) if cfg.resume else None
+    torch.manual_seed(int(cfg.seed))
     torch.set_num_threads(int(cfg.threads))
-    resume = load_checkpoint(cfg.resume) if cfg.resume else None
     frames = int(resume["frames"]) if resume else 0
     train_bank, test_bank = scenario_banks(cfg.scenarios)
     options = OptionConfig(accelerations=tuple(float(a) for a in cfg.options.accelerations),
                            lane_change_duration=float(cfg.options.lane_change_duration),
                            decision_period=float(cfg.options.decision_period))
     shield = ShieldConfig(**{k: (bool(v) if k == "enabled" else float(v)) for k, v in cfg.shield.items()})
-    env_config, seed = HighwayConfig(compile=bool(cfg.env.compile)), int(cfg.seed) + frames
+    # The env's streams continue from the checkpoint (TrainingLoop); one without them (an older
+    # format) gets streams that differ from the start's.
+    env_config, seed = HighwayConfig(compile=bool(cfg.env.compile)), int(cfg.seed)
+    if resume and "env" not in resume:
+        seed += frames
     hierarchical = bool(cfg.get("hierarchy", True))
     if hierarchical:
         env, pilot = make_env(train_bank, batch_size=int(cfg.env.batch_size), device=cfg.device, config=env_config,
@@ -230,15 +311,71 @@ def setup(cfg: DictConfig, algo: str) -> RunSetup:
     return RunSetup(resume, frames, env, pilot, test_bank, options, shield, hierarchical)
 
 
+def _resumed(path, algo: str) -> dict:
+    state = load_checkpoint(path)
+    if state.get("algo", algo) != algo:
+        raise ValueError(f"resume: {path}: a {state['algo']} checkpoint, not {algo}")
+    return state
+
+
 def entry_point(algo: str, train):
-    """The Hydra ``main`` of ``python -m sadrl.trainers.<algo>``: reads ``configs/<algo>.yaml``, calls ``train(cfg, algo)``."""
+    """The ``main`` of ``python -m sadrl.trainers.<algo>``: Hydra reads ``configs/<algo>.yaml`` and
+    the overrides, then ``train(cfg, algo)`` runs.
+
+    A user error ends the command with one line ``sadrl.trainers.<algo>: MESSAGE`` on stderr
+    (:mod:`sadrl.errors`), Hydra's own (an override that does not parse or names no key, a
+    missing config) included; ``SADRL_DEBUG=1`` shows the traceback instead.
+    """
     import hydra
 
+    from sadrl.errors import exits_on_user_error
+
+    prog = f"sadrl.trainers.{algo}"
+
     @hydra.main(config_path=str(CONFIGS), config_name=algo, version_base="1.3")
-    def main(cfg: DictConfig) -> None:
+    @exits_on_user_error(prog)
+    def run(cfg: DictConfig) -> None:
         train(cfg, algo)
 
+    def main() -> None:
+        _hydra_errors_in_one_line(run, prog)
+
     return main
+
+
+def _hydra_errors_in_one_line(run, prog: str) -> None:
+    """``run()``, with Hydra's errors (which it prints over several lines) as one line and exit status 2.
+
+    ``HYDRA_FULL_ERROR=1`` makes Hydra raise them instead of printing them; a user error in the
+    run itself has already become ``SystemExit``, and bugs keep their (full) traceback.
+    """
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from sadrl.errors import UsageError, debug_requested, report
+
+    before = os.environ.get("HYDRA_FULL_ERROR")
+    os.environ["HYDRA_FULL_ERROR"] = "1"
+    try:
+        run()
+    except (HydraException, OmegaConfBaseException) as e:
+        if debug_requested() or before is not None:
+            raise
+        raise SystemExit(report(UsageError(_hydra_message(e)), prog)) from None
+    finally:
+        if before is None:
+            os.environ.pop("HYDRA_FULL_ERROR", None)
+
+
+def _hydra_message(error: BaseException) -> str:
+    """Hydra's message with OmegaConf's cause, without its ``full_key: ...`` detail lines."""
+    text = str(error)
+    if getattr(error, "override", None):  # an override that does not parse
+        text = f"override {error.override!r}: {text}"
+    if error.__cause__ is not None and str(error.__cause__) not in text:
+        text += f": {error.__cause__}"
+    lines = [line for line in text.splitlines() if not line.strip().startswith(("full_key:", "object_type="))]
+    return " ".join(" ".join(lines).split())
 
 
 class Monitor:
