@@ -100,15 +100,38 @@ def test_value_based_smoke_runs_learn_from_the_replay_buffer(tmp_path, algo):
     assert {int(v["step"]) for v in load_checkpoint(tmp_path / "a2c.pt")["optim"]["state"].values()} == {8}
 
 
-def test_resume_continues_the_frame_count(tmp_path):
-    train(config(tmp_path, "collector.total_frames=640", "logger.backend=none"))
-    first = load_checkpoint(tmp_path / "a2c.pt")
-    last = train(config(tmp_path, "collector.total_frames=1280", "logger.backend=none", f"resume={tmp_path}/a2c.pt"))
-    assert last["frames"] == 1280
-    again = load_checkpoint(tmp_path / "a2c.pt")
-    assert again["frames"] == 1280
-    moved = [k for k in first["actor"] if not torch.equal(first["actor"][k], again["actor"][k])]
-    assert moved  # the resumed run trained on from the saved weights
+def _same(a, b) -> bool:
+    """Equal nested dicts/lists of tensors and numbers."""
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)):
+        return isinstance(b, (list, tuple)) and len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    return torch.equal(a, b) if isinstance(a, torch.Tensor) else a == b
+
+
+def test_an_interrupted_and_resumed_run_is_the_uninterrupted_run(tmp_path):
+    # 4 sub-envs, 80 steps per batch: episodes end before and after the interruption, and run across it.
+    def run(name, frames, *more):
+        return train(config(tmp_path, "env.batch_size=4", "logger.backend=csv", f"collector.total_frames={frames}",
+                            f"logger.name={name}", f"checkpoint.path={tmp_path}/{name}.pt", *more))
+
+    whole = run("whole", 1280)
+    run("cut", 640)
+    assert load_checkpoint(tmp_path / "cut.pt")["stats"]["episodes"] > 0
+    resumed = run("cut", 1280, f"resume={tmp_path}/cut.pt")
+    untimed = lambda last: {k: v for k, v in last.items() if not k.startswith("time/")}  # noqa: E731
+    assert untimed(resumed) == untimed(whole) and whole["frames"] == 1280 and whole["train/episodes"] > 4
+    a, b = load_checkpoint(tmp_path / "whole.pt"), load_checkpoint(tmp_path / "cut.pt")
+    for key in ("frames", "actor", "critic", "optim", "rng", "stats", "env", "carrier"):
+        assert _same(a[key], b[key]), key
+    # One CSV folder per run, the resumed part appended: the same rows as the uninterrupted run's.
+    folders = {p.name.split("__")[0]: p for p in (tmp_path / "runs").iterdir()}
+    assert sorted(folders) == ["cut", "whole"]
+    scalars = sorted(p.relative_to(folders["whole"]) for p in folders["whole"].rglob("*.csv"))
+    assert scalars == sorted(p.relative_to(folders["cut"]) for p in folders["cut"].rglob("*.csv"))
+    for scalar in scalars:
+        if "time" not in scalar.parts:
+            assert (folders["cut"] / scalar).read_text() == (folders["whole"] / scalar).read_text(), scalar
 
 
 def test_the_same_seed_trains_the_same_weights(tmp_path):

@@ -204,6 +204,17 @@ class HighwayEnv(EnvBase):
         self._seeds = seed + torch.arange(self.batch_size[0], device=self.device)
         self._episodes.zero_()
 
+    def stream_state(self) -> dict[str, Tensor]:
+        """Where the sub-envs' scenario streams are (their seeds and episode counters), to save."""
+        return {"seeds": self._seeds.clone(), "episodes": self._episodes.clone()}
+
+    def load_stream_state(self, state: dict[str, Tensor]) -> None:
+        """Continue the streams where :meth:`stream_state` left them."""
+        if state["seeds"].shape != self._seeds.shape:
+            raise ValueError(f"stream state of {state['seeds'].shape[0]} sub-envs, this env has {self.batch_size[0]}")
+        self._seeds = state["seeds"].to(self.device).clone()
+        self._episodes = state["episodes"].to(self.device).clone()
+
     # -------------------------------------------------------------- scenarios
     def fix_scenarios(self, scenarios: Tensor | list[int] | None) -> None:
         """Make sub-env ``i`` play scenario ``scenarios[i]`` at every reset (``None``: draw again)."""

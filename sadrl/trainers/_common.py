@@ -12,7 +12,7 @@ from pathlib import Path
 
 import torch
 from omegaconf import DictConfig, OmegaConf
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 
 from sadrl.envs.bank import ScenarioBank
 from sadrl.envs.metrics import REASONS, Termination
@@ -214,6 +214,16 @@ class EpisodeStats:
                 self.decisions.extend(self._open[ends[:, t]].tolist())
                 self._open[ends[:, t]] = 0
         self.episodes += int(done.sum())
+
+    def state_dict(self) -> dict:
+        """The episodes in the window, the decisions of the running ones and the count, to save."""
+        return {"codes": list(self.codes), "lengths": list(self.lengths), "interventions": list(self.interventions),
+                "decisions": list(self.decisions), "open": self._open, "episodes": self.episodes}
+
+    def load_state_dict(self, state: dict) -> None:
+        for name in ("codes", "lengths", "interventions", "decisions"):
+            getattr(self, name).extend(state[name])
+        self._open, self.episodes = state["open"], int(state["episodes"])
 
     def summary(self) -> dict[str, float]:
         if not self.codes:
@@ -454,17 +464,49 @@ class TrainingLoop:
         from torchrl.collectors import Collector
 
         self.cfg, self.algo, self.state = cfg, algo, state
-        logger = make_logger(cfg.logger, f"{cfg.logger.name or algo}__seed{cfg.seed}__{time.strftime('%Y%m%d-%H%M%S')}")
+        self.run = self._run_name(cfg, algo, run.resume)
+        logger = make_logger(OmegaConf.merge(cfg.logger, {"dir": self.run["dir"]}), self.run["name"], self.run.get("id"))
+        if logger is not None and self.run["backend"] == "wandb":
+            self.run["id"] = logger.experiment.id
         per_batch = int(cfg.collector.frames_per_batch)
         self.left = max(0, int(cfg.collector.total_frames) - run.frames)
-        self.collector = Collector(run.env, policy, frames_per_batch=per_batch, total_frames=max(self.left, per_batch),
+        # Whole batches (the loop stops at the configured frames), which TorchRL asks for.
+        self.collector = Collector(run.env, policy, frames_per_batch=per_batch,
+                                   total_frames=max(-(-self.left // per_batch), 1) * per_batch,
                                    auto_register_policy_transforms=True)
+        self.base_env = getattr(run.env, "base_env", run.env)
         self.monitor = Monitor(cfg, logger, run.frames, lambda: run.evaluate_test(eval_policy, cfg), self.checkpoint)
+        if run.resume:
+            self._restore(run.resume)
+
+    @staticmethod
+    def _run_name(cfg: DictConfig, algo: str, resume: dict | None) -> dict:
+        """The logged run: the resumed one (same backend) or ``<name>__seed<k>__<time>`` under ``logger.dir``."""
+        if resume and resume.get("run", {}).get("backend") == cfg.logger.backend:
+            return dict(resume["run"])
+        name = f"{cfg.logger.name or algo}__seed{cfg.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
+        return {"backend": str(cfg.logger.backend), "name": name, "dir": str(Path(str(cfg.logger.dir)).resolve())}
+
+    def _restore(self, resume: dict) -> None:
+        """The moving averages, the env's streams and the collector's running episodes where they were."""
+        if "stats" in resume:
+            self.monitor.stats.load_state_dict(resume["stats"])
+        if "env" in resume:
+            self.base_env.load_stream_state(resume["env"])
+        if "carrier" in resume:
+            carrier = self._carrier()
+            carrier.update(TensorDict(resume["carrier"], batch_size=carrier.batch_size, device=carrier.device))
+
+    def _carrier(self) -> TensorDictBase:
+        """What the collector steps on next: the running episodes (env, pilot and decision state); the
+        collector's own trajectory ids under ``"collector"`` restart with a resumed run."""
+        return self.collector._carrier
 
     def checkpoint(self, at: int) -> None:
         save_checkpoint(self.cfg.checkpoint.path, {
             "algo": self.algo, "frames": at, **self.state(), "rng": torch.get_rng_state(),
-            "config": OmegaConf.to_yaml(self.cfg)})
+            "stats": self.monitor.stats.state_dict(), "run": self.run, "env": self.base_env.stream_state(),
+            "carrier": self._carrier().exclude("collector").to_dict(), "config": OmegaConf.to_yaml(self.cfg)})
 
     def batches(self):
         """Collected batches until the configured frames are reached (none when a resumed run is done)."""
@@ -480,8 +522,10 @@ class TrainingLoop:
 
     def finish(self, frames: int) -> dict:
         self.monitor.close()
-        self.collector.shutdown()
         self.checkpoint(frames)
+        self.collector.shutdown()
+        if self.monitor.logger is not None and self.run["backend"] == "wandb":
+            self.monitor.logger.experiment.finish()
         return self.monitor.last
 
 
