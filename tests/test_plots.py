@@ -39,3 +39,19 @@ def test_plot_command_groups_seeds_and_writes_a_png(tmp_path, capsys):
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert main(["plot", str(tmp_path / "missing"), "-o", str(out)]) == 1
     assert "no scalar 'train/share_goal_reached'" in capsys.readouterr().err
+
+
+def test_a_resumed_run_is_one_curve(tmp_path):
+    from sadrl.plots import seed_curve
+
+    # One folder: the resumed run logged 300 and 400 again after its checkpoint at 200; its rows count.
+    run = _run(tmp_path, "a2c__seed0__t1", [100, 200, 300, 400, 300, 400, 500], [0.1, 0.2, 0.9, 0.9, 0.3, 0.4, 0.5])
+    steps, values = seed_curve([run], "train/share_goal_reached")
+    assert steps.tolist() == [100, 200, 300, 400, 500] and values.tolist() == [0.1, 0.2, 0.3, 0.4, 0.5]
+    # Two folders of one seed (a resumed run logged apart), one of them too short to hold the share: one curve.
+    second = _run(tmp_path, "a2c__seed0__t2", [600, 700], [0.6, 0.7])
+    (tmp_path / "a2c__seed0__t3" / "scalars").mkdir(parents=True)
+    steps, values = seed_curve([second, run, tmp_path / "a2c__seed0__t3"], "train/share_goal_reached")
+    assert steps.tolist() == [100, 200, 300, 400, 500, 600, 700] and values[-1] == 0.7
+    out = tmp_path / "curves.png"
+    assert main(["plot", str(run), str(second), str(tmp_path / "a2c__seed0__t3"), "-o", str(out)]) == 0
