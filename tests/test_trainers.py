@@ -109,11 +109,14 @@ def _same(a, b) -> bool:
     return torch.equal(a, b) if isinstance(a, torch.Tensor) else a == b
 
 
-def test_an_interrupted_and_resumed_run_is_the_uninterrupted_run(tmp_path):
+@pytest.mark.parametrize("algo", ["a2c", "ppo"])
+def test_an_interrupted_and_resumed_run_is_the_uninterrupted_run(tmp_path, algo):
     # 4 sub-envs, 80 steps per batch: episodes end before and after the interruption, and run across it.
     def run(name, frames, *more):
         return train(config(tmp_path, "env.batch_size=4", "logger.backend=csv", f"collector.total_frames={frames}",
-                            f"logger.name={name}", f"checkpoint.path={tmp_path}/{name}.pt", *more))
+                            f"logger.name={name}", f"checkpoint.path={tmp_path}/{name}.pt", *ppo, *more, name=algo), algo)
+
+    ppo = ["loss.minibatch_size=8"] if algo == "ppo" else []  # shuffled minibatches: the RNG carries on
 
     whole = run("whole", 1280)
     run("cut", 640)
