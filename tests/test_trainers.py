@@ -113,8 +113,9 @@ def _same(a, b) -> bool:
 def test_an_interrupted_and_resumed_run_is_the_uninterrupted_run(tmp_path, algo):
     # 4 sub-envs, 80 steps per batch: episodes end before and after the interruption, and run across it.
     def run(name, frames, *more):
-        return train(config(tmp_path, "env.batch_size=4", "logger.backend=csv", f"collector.total_frames={frames}",
-                            f"logger.name={name}", f"checkpoint.path={tmp_path}/{name}.pt", *ppo, *more, name=algo), algo)
+        cfg = config(tmp_path, "env.batch_size=4", "logger.backend=csv", f"collector.total_frames={frames}",
+                     f"logger.name={name}", f"checkpoint.path={tmp_path}/{name}.pt", *ppo, *more, name=algo)
+        return train(cfg, algo)
 
     ppo = ["loss.minibatch_size=8"] if algo == "ppo" else []  # shuffled minibatches: the RNG carries on
 

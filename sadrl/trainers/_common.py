@@ -465,7 +465,8 @@ class TrainingLoop:
 
         self.cfg, self.algo, self.state = cfg, algo, state
         self.run = self._run_name(cfg, algo, run.resume)
-        logger = make_logger(OmegaConf.merge(cfg.logger, {"dir": self.run["dir"]}), self.run["name"], self.run.get("id"))
+        logged = OmegaConf.merge(cfg.logger, {"dir": self.run["dir"]})
+        logger = make_logger(logged, self.run["name"], self.run.get("id"))
         if logger is not None and self.run["backend"] == "wandb":
             self.run["id"] = logger.experiment.id
         per_batch = int(cfg.collector.frames_per_batch)
