@@ -50,8 +50,8 @@ def main() -> int:
              "section) and `python scripts/results_md.py`. The paper: M. Y. Abdelhamid, L. Vater, Z. Ajanovic, "
              "*Scenario-Based Hierarchical Reinforcement Learning for Automated Driving Decision Making*, "
              "arXiv:2506.23023 (2025). Every number states its test scenarios, frames, "
-             "wall time, seeds and machine. The paper's figures quoted beside ours are the ones our issue tracker "
-             "states (the baselines' G rows, the overfitting and ablation outcomes); where the paper's number for "
+             "wall time, seeds and machine. The paper's figures quoted beside ours are the ones this project had "
+             "at hand when they ran (the baselines' G rows, the overfitting and ablation outcomes); where the paper's number for "
              "a trained policy is not quoted, only ours is shown. The test sets are small (10 scenarios per type "
              "in the default set; 1 in the overfitting test): read differences of one or two scenarios as noise.", ""]
     if missing:

@@ -1,1 +1,1 @@
-"""TensorDict modules of the hierarchical policy (options, pilot, actors): issue 4."""
+"""TensorDict modules of the hierarchical policy: options, decisions, pilot, shield, networks, baselines."""

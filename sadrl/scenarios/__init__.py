@@ -1,1 +1,1 @@
-"""Scenario sources: CommonRoad files (and, with issue 3, synthetic generators and datasets)."""
+"""Scenario sources: CommonRoad recordings, synthetic and naturalistic generators, verification, sets."""

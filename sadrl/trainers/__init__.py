@@ -1,1 +1,1 @@
-"""Training entry points (python -m sadrl.trainers.a2c and siblings): issue 5."""
+"""Training entry points: python -m sadrl.trainers.a2c, .ppo, .dqn, .qrdqn."""
