@@ -30,6 +30,7 @@ loss:
   gae_lambda: 0.95
   entropy_coeff: 0.01
   critic_coeff: 0.5
+  critic_steps: decisions # decisions: the critic learns at decision steps like the actor | all: at every step
 optim:
   lr: 0.0007
   max_grad_norm: 0.5

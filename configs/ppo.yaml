@@ -30,6 +30,7 @@ loss:
   gae_lambda: 0.95
   entropy_coeff: 0.01
   critic_coeff: 0.5
+  critic_steps: decisions # decisions: the critic learns at decision steps like the actor | all: at every step
   clip_epsilon: 0.2
   epochs: 4              # passes over each collected batch
   minibatch_size: 4096

@@ -38,6 +38,19 @@ def test_on_policy_losses_learn_from_decision_steps_only(tmp_path):
     assert 0.0 <= last["train/share_sampled_not_greedy"] <= 1.0 and last["train/policy_entropy"] > 0
 
 
+def test_the_critic_can_learn_at_every_step(tmp_path):
+    weights = {}
+    for where in ("decisions", "all"):
+        (tmp_path / where).mkdir()
+        last = train(config(tmp_path / where, "collector.total_frames=640", "logger.backend=none",
+                            f"loss.critic_steps={where}"))
+        assert last["train/loss_critic"] > 0
+        weights[where] = load_checkpoint(tmp_path / where / "a2c.pt")
+    # Same seed, same actor loss inputs: only the critic's samples differ, and with them the weights.
+    critic = [w["critic"] for w in weights.values()]
+    assert any(not torch.equal(a, b) for a, b in zip(critic[0].values(), critic[1].values()))
+
+
 def test_episode_statistics_count_decisions_per_episode_across_batches():
     from tensordict import TensorDict
 

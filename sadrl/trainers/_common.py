@@ -97,6 +97,9 @@ def check_values(cfg: DictConfig) -> None:
     backend = OmegaConf.select(cfg, "logger.backend")
     if backend not in _BACKENDS:
         raise ValueError(f"config: logger.backend must be wandb, csv or none, got {backend!r}")
+    critic_steps = OmegaConf.select(cfg, "loss.critic_steps", default="decisions")
+    if critic_steps not in ("decisions", "all"):
+        raise ValueError(f"config: loss.critic_steps must be decisions or all, got {critic_steps!r}")
     if not OmegaConf.select(cfg, "scenarios.source"):
         raise ValueError("config: scenarios.source must be set (default, random or a scenario set folder)")
     _check_device(cfg.device)

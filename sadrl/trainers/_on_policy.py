@@ -48,15 +48,20 @@ def train(cfg: DictConfig, algo: str = "a2c") -> dict:
     for batch in loop.batches():
         # The update: advantages over decisions, then clipped gradient steps on the loss at the
         # decision steps (A2C: one on all of them; PPO: epochs over shuffled minibatches).
+        # With loss.critic_steps=all the critic also learns at the steps between decisions (the
+        # value of going on with the running option), where a batch's unfinished options bootstrap.
         decision_advantages(batch, critic, float(cfg.loss.gamma), float(cfg.loss.gae_lambda))
-        flat = batch.reshape(-1)
-        if "decision" in flat.keys():
-            flat = flat[flat["decision"]]
+        steps = batch.reshape(-1)
+        flat = steps[steps["decision"]] if "decision" in steps.keys() else steps
         epochs, size = (int(cfg.loss.epochs), int(cfg.loss.minibatch_size)) if algo == "ppo" else (1, flat.numel())
+        critic_on_steps = str(cfg.loss.get("critic_steps", "decisions")) == "all"
         for _ in range(epochs):
-            for idx in torch.randperm(flat.numel(), device=flat.device).split(size):
+            chunks = torch.randperm(flat.numel(), device=flat.device).split(size)
+            step_chunks = torch.randperm(steps.numel(), device=steps.device).chunk(len(chunks))
+            for idx, step_idx in zip(chunks, step_chunks):
                 out = loss(flat[idx])
-                total_loss = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+                value_loss = loss.loss_critic(steps[step_idx])[0].mean() if critic_on_steps else out["loss_critic"]
+                total_loss = out["loss_objective"] + value_loss + out["loss_entropy"]
                 optim.zero_grad()
                 total_loss.backward()
                 grad_norm = torch.nn.utils.clip_grad_norm_(loss.parameters(), cfg.optim.max_grad_norm)
