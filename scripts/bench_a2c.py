@@ -1,11 +1,12 @@
 """A2C end to end (collect, loss, update): sadrl's TorchRL trainer beside Stable-Baselines3's A2C.
 
-    python scripts/bench_a2c.py [--frames 1500000] [--batch 1024] [--threads 2] [--sb3-frames 20000]
+    python scripts/bench_a2c.py [--frames 1000000] [--threads 2] [--sb3-frames 20000]
                                 [--json results/bench/a2c-cpu.json]
 
-Both train on the embedded default set's train split. sadrl: ``sadrl.trainers.a2c`` (masked
-option actor, pilot and shield compiled, ``B`` sub-envs, steady-state frames/s over the last 10
-updates, after the compile warm-up). SB3: ``A2C("MultiInputPolicy")`` (its defaults: 5 steps per
+Both train on the embedded default set's train split. sadrl: ``python -m sadrl.trainers.a2c`` with
+its defaults and with the settings it had before options ran until they end (:data:`SETTINGS`),
+each as a whole command: wall clock from start to exit, and the steady-state frames/s over its last
+10 updates. SB3: ``A2C("MultiInputPolicy")`` (its defaults: 5 steps per
 update) on 8 gymnasium views ``sadrl/HighwayOptions-v0`` in a ``DummyVecEnv``, the paper's own
 stack (SB3 needs ``pip install stable-baselines3``; without it that row is skipped). Prints the
 figures with the machine and the command; not a test.
@@ -23,21 +24,42 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
-def bench_sadrl(frames: int, batch: int, threads: int) -> dict:
-    from hydra import compose, initialize_config_dir
+#: The trainer's settings measured: its defaults, and the settings it had before options ran until they end.
+SETTINGS = {
+    "defaults": [],
+    "before: a decision every step, 1,024 sub-envs x 16 steps per batch":
+        ["options.decision_period=0.1", "env.batch_size=1024", "collector.frames_per_batch=16384"],
+}
 
-    from sadrl.trainers.a2c import CONFIGS, train
 
-    per_batch = batch * 16
-    with initialize_config_dir(config_dir=str(CONFIGS), version_base="1.3"):
-        cfg = compose("a2c", overrides=[
-            f"env.batch_size={batch}", f"collector.frames_per_batch={per_batch}", f"collector.total_frames={frames}",
-            f"threads={threads}", "logger.backend=none", f"eval.interval_frames={10 * frames}",
-            f"checkpoint.interval_frames={10 * frames}", "checkpoint.path=/tmp/sadrl-bench-a2c.pt"])
-    t0 = time.perf_counter()
-    last = train(cfg)
-    return {"stack": "sadrl (TorchRL A2CLoss, Collector)", "envs": batch, "frames": int(last["frames"]),
-            "frames_per_s": last["time/frames_per_s_recent"], "wall_s": time.perf_counter() - t0}
+def bench_sadrl(label: str, overrides: list[str], frames: int, threads: int) -> dict:
+    """One setting of ``python -m sadrl.trainers.a2c``: wall clock of the whole command, from start to
+    exit (a subprocess: imports, set loading, compilation included), and the steady-state rate over
+    its last 10 updates (read from its CSV log)."""
+    import csv
+    import subprocess
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "sadrl.trainers.a2c", *overrides, f"collector.total_frames={frames}",
+               f"threads={threads}", "logger.backend=csv", f"logger.dir={tmp}/runs", f"eval.interval_frames={10 * frames}",
+               f"checkpoint.interval_frames={10 * frames}", f"checkpoint.path={tmp}/a2c.pt", f"hydra.run.dir={tmp}/hydra"]
+        t0 = time.perf_counter()
+        subprocess.run(cmd, cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
+        wall = time.perf_counter() - t0
+        log = next(Path(tmp, "runs").rglob("time/frames_per_s_recent.csv"))
+        rows = list(csv.reader(log.open()))
+        recent, total = float(rows[-1][-1]), int(float(rows[-1][0]))
+        envs = next((int(o.split("=")[1]) for o in overrides if o.startswith("env.batch_size=")), None)
+    if envs is None:
+        from hydra import compose, initialize_config_dir
+
+        from sadrl.trainers.a2c import CONFIGS
+
+        with initialize_config_dir(config_dir=str(CONFIGS), version_base="1.3"):
+            envs = int(compose("a2c").env.batch_size)
+    return {"stack": f"sadrl A2C, {label}", "envs": envs, "frames": total, "frames_per_s": recent,
+            "wall_s": wall, "command": " ".join(["python -m sadrl.trainers.a2c", *overrides])}
 
 
 def bench_sb3(frames: int, threads: int) -> dict | None:
@@ -66,8 +88,7 @@ def bench_sb3(frames: int, threads: int) -> dict | None:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--frames", type=int, default=1_500_000)
-    parser.add_argument("--batch", type=int, default=1024)
+    parser.add_argument("--frames", type=int, default=1_000_000)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--sb3-frames", type=int, default=20_000)
     parser.add_argument("--json", default=None)
@@ -76,7 +97,7 @@ def main() -> int:
 
     from sadrl.bench import machine_info
 
-    rows = [bench_sadrl(args.frames, args.batch, args.threads)]
+    rows = [bench_sadrl(label, overrides, args.frames, args.threads) for label, overrides in SETTINGS.items()]
     sb3 = bench_sb3(args.sb3_frames, args.threads)
     if sb3:
         rows.append(sb3)
@@ -84,7 +105,8 @@ def main() -> int:
     info = machine_info("cpu")
     info["command"] = " ".join(["python", "scripts/bench_a2c.py"] + sys.argv[1:])
     for row in rows:
-        print(f"{row['stack']:<58} envs {row['envs']:>5}  {row['frames_per_s']:>10,.0f} frames/s")
+        print(f"{row['stack']:<58} envs {row['envs']:>5}  {row['frames_per_s']:>10,.0f} frames/s (steady)  "
+              f"{row['wall_s']:>7.1f} s wall, start to exit")
     print(f"machine: {info['cpu']}, {info['cores']} cores, {args.threads} threads, torch {info['torch']}")
     if args.json:
         from sadrl.io import atomic_write_text

@@ -48,6 +48,9 @@ SETTINGS = {
                                          "collector.frames_per_batch=2048", "loss.critic_steps=all"],
     "1 s, 64x32, critic at every step": ["options.decision_period=1.0", "env.batch_size=64",
                                          "collector.frames_per_batch=2048", "loss.critic_steps=all"],
+    "0.5 s, 256x8": ["options.decision_period=0.5", "env.batch_size=256", "collector.frames_per_batch=2048"],
+    "flat, 256x8, entropy 0.001": ["options.decision_period=0.1", "env.batch_size=256",
+                                   "collector.frames_per_batch=2048", "loss.entropy_coeff=0.001"],
     "defaults": [],
 }
 BASELINES = ("maintain", "random", "random-per-step", "untrained", "rule-based")

@@ -107,22 +107,32 @@ def a2c_bench_table() -> str:
         return "_No results yet: run `python scripts/bench_a2c.py --json results/bench/a2c-cpu.json`._"
     data = json.loads(f.read_text())
     m = data["machine"]
-    lines = ["| stack | envs | frames run | frames/s |", "|---|---:|---:|---:|"]
+    lines = ["| stack | envs | frames run | frames/s, steady | wall clock, start to exit |", "|---|---:|---:|---:|---:|"]
     for row in data["rows"]:
-        lines.append(f"| {row['stack']} | {row['envs']:,} | {row['frames']:,} | {row['frames_per_s']:,.0f} |")
+        wall = f"{row['wall_s']:,.0f} s" if "wall_s" in row else ""
+        lines.append(f"| {row['stack']} | {row['envs']:,} | {row['frames']:,} | {row['frames_per_s']:,.0f} | {wall} |")
     lines.append("")
     lines.append(f"Measured on: {m['cpu']}, {m['cores']} cores, {m['threads']} threads, torch {m['torch']}. "
-                 f"Command: `{m['command']}`. sadrl's rate is over its last 10 updates (after the compile "
-                 "warm-up); SB3's over its timed frames after a warm-up.")
+                 f"Command: `{m['command']}`. sadrl's steady rate is over its last 10 updates; its wall clock is the "
+                 "whole `python -m sadrl.trainers.a2c` command (imports, set loading, compilation, evaluation "
+                 "at the end).")
     return "\n".join(lines)
 
 
-def learner_table(name: str = "sweep") -> str:
-    """G per test type: each A2C setting's mean and min-max over seeds, the baselines beside them."""
+def learner_table(name: str = "sweep", also: tuple[str, str] | None = None) -> str:
+    """G per test type: each A2C setting's mean and min-max over seeds, the baselines beside them.
+
+    ``also``: ``(file, setting)``, that setting's runs from another results file first (with its label
+    and ", trained on the default set" appended).
+    """
     f = ROOT / "results" / "learner" / f"{name}.json"
     if not f.exists():
         return f"_No results yet: run `python scripts/learner_sweep.py --json results/learner/{name}.json`._"
     data = json.loads(f.read_text())
+    if also:
+        other = json.loads((ROOT / "results" / "learner" / f"{also[0]}.json").read_text())
+        data["runs"] = [{**r, "setting": f"{r['setting']}, trained on the default set"}
+                        for r in other["runs"] if r["setting"] == also[1]] + data["runs"]
     kinds = list(next(iter(data["baselines"].values())))
     episodes = {k: v["episodes"] for k, v in next(iter(data["baselines"].values())).items()}
     lines = ["| policy | seeds | " + " | ".join(f"{k} ({episodes[k]})" for k in kinds)
@@ -150,13 +160,15 @@ def learner_table(name: str = "sweep") -> str:
     m = data["machine"]
     lines.append("")
     lines.append(f"G in % on the test sets `{'`, `'.join(Path(s).name for s in data['sets'])}` (scenarios per type in "
-                 f"brackets); trained rows: mean (lowest–highest) over the seeds, 10^6 frames each on the default "
-                 f"set; wall clock per run from start to exit. Measured on {m['cpu']}, {m['cores']} cores, torch "
+                 f"brackets); trained rows: mean (lowest–highest) over the seeds, 10^6 frames each, on the embedded "
+                 f"default set (30 scenarios per type and 30 naturalistic) unless the label names another; wall "
+                 f"clock per run from start to exit, evaluation excluded (other jobs shared the machine during the "
+                 f"sweep: the wall times are not benchmark figures). Measured on {m['cpu']}, {m['cores']} cores, torch "
                  f"{m['torch']}; command `python scripts/learner_sweep.py`.")
     return "\n".join(lines)
 
 
-TABLES = {"learner": learner_table, "real-road": real_road_table, "bench-a2c": a2c_bench_table, "bench-env": lambda: bench_table("env"), "default-set": default_set_table,
+TABLES = {"learner": learner_table, "learner-scenarios": lambda: learner_table("scenarios", ("sweep", "1 s, 256x8")), "real-road": real_road_table, "bench-a2c": a2c_bench_table, "bench-env": lambda: bench_table("env"), "default-set": default_set_table,
           "bench-stack": lambda: bench_table("stack"), "baselines": baselines_table}
 
 
