@@ -9,7 +9,7 @@ scenarios:
   kinds: null            # a list keeps those scenario types of the set, e.g. [A, B, cutout]
   count: null            # the first scenarios of each split only (e.g. 1: the overfitting test)
 env:
-  batch_size: 1024
+  batch_size: 256
   compile: true          # torch.compile the env core, the pilot and the shield (half a minute to compile)
 hierarchy: true          # false: continuous control of the env, no pilot, no shield (the ablation)
 options:                 # what the options mean (sadrl.modules.options.OptionConfig)
@@ -23,7 +23,7 @@ shield:                  # sadrl.modules.shield.ShieldConfig
   min_lane_change_speed: 8.0  # [m/s]
   horizon: 3.0           # [s] prediction horizon of the longitudinal rule
 collector:
-  frames_per_batch: 16384 # batch_size x steps per update
+  frames_per_batch: 2048  # batch_size x steps per update: 8 steps, 489 updates in 10^6 frames
   total_frames: 1000000
 loss:
   gamma: 0.99
