@@ -10,7 +10,6 @@ from sadrl.modules.baselines import RandomOption
 from sadrl.modules.hierarchy import hierarchical_policy, make_env
 from sadrl.modules.networks import make_option_actor
 from sadrl.modules.options import OPTIONS, option_index
-from sadrl.modules.pilot import PILOT_STATE
 from sadrl.modules.shield import ShieldConfig, crossing_times, first_contact, lane_change_safe, safest_allowed
 from sadrl.scenarios.synthetic import generate
 from sadrl.envs.builders import make_bank
@@ -119,6 +118,30 @@ def test_mask_blocks_missing_and_occupied_lanes():
     assert {o.split("/")[0] for o in allowed(env.reset())} == {"keep_lane", "change_right"}
 
 
+@pytest.mark.parametrize("speed, starts", [(7.0, False), (9.0, True)])
+def test_no_lane_change_starts_below_the_minimum_speed(speed, starts):
+    # A free three-lane road, the ego in the middle lane: only the speed (ShieldConfig's
+    # min_lane_change_speed, 8 m/s) decides whether a change may start.
+    sc = free_road_goal(speed=speed, goal=(900.0, 950.0), horizon=300)
+    assert ShieldConfig().min_lane_change_speed == 8.0
+    env, _ = make_env(bank(sc))
+    lateral = {o.split("/")[0] for o in allowed(env.reset())}
+    assert lateral == ({"keep_lane", "change_left", "change_right"} if starts else {"keep_lane"})
+    # An option asking for a change does not move the ego sideways with the shield on; with
+    # it off the same option does (so the option would have moved it).
+    left = option_index("change_left", "maintain")
+    y0 = sc.ego[1]
+    for shield, moved in ((None, starts), (ShieldConfig(enabled=False), True)):
+        out, _, _ = drive(bank(sc), lambda t: left, 40, shield=shield)  # 4 s
+        y = torch.stack([td["next", "state", "ego"][0, 1] for td in out])
+        assert len(out) == 40
+        if moved:
+            assert (y - y0).max() > 0.5  # the profile runs slower at low speed
+        else:
+            assert (y - y0).abs().max() < 0.01
+            assert all(OPTIONS[int(td["next", "executed_option"])] == "keep_lane/maintain" for td in out)
+
+
 def test_mask_forbids_options_that_run_into_a_stopped_car():
     sc = free_road_goal(speed=20.0, goal=(990.0, 1000.0), horizon=300, num_lanes=1, lane=0)
     sc.tracks = [follow_lane(sc.lanes[0], 50.0 + 4.508 + 40.0, 0.0, sc.horizon + 1, sc.dt)]  # 40 m gap, stopped
@@ -128,18 +151,42 @@ def test_mask_forbids_options_that_run_into_a_stopped_car():
     assert allowed(env.reset()) == {"keep_lane/hard_brake"}
 
 
+def record_controls(env):
+    """Append the control ``"action"`` that reaches the base env at each step to the returned list."""
+    seen, step = [], env.base_env._step
+
+    def spy(td):
+        seen.append(td["action"].clone())
+        return step(td)
+
+    env.base_env._step = spy
+    return seen
+
+
 def test_shield_never_lets_a_masked_option_through_over_10000_random_steps():
     g = torch.Generator().manual_seed(3)
     scenarios = [generate(kind, g) for kind in ("A", "B", "cutout") for _ in range(6)]
     env, pilot = make_env(make_bank(scenarios), batch_size=50, seed=1)
+    received = record_controls(env)
     policy = hierarchical_policy(RandomOption(seed=0, respect_mask=False, per_step=True), pilot)
     r = env.rollout(200, policy, break_when_any_done=False)  # 50 x 200 = 10,000 steps, with resets
+    received = torch.stack(received, dim=1)  # (50, 200, 2): steering rate and acceleration the simulator got
     mask, executed, requested = r["action_mask"], r["next", "executed_option"], r["option"]
     assert mask.gather(-1, executed[..., None]).all()
     outside = ~mask.gather(-1, requested[..., None])[..., 0]
     assert outside.sum() > 1000  # the random policy often asks for masked options...
     assert torch.equal(r["next", "shield_intervened"], outside)  # ...each is recorded...
     assert torch.equal(executed[~outside], requested[~outside])  # ...and allowed ones pass unchanged
+    # The simulator drives the replacement: its control is the pilot's for the executed option
+    # (from the same observation and maneuver state), not the one for the masked request.
+    for_executed = pilot.control(r, executed)[0].reshape(received.shape)
+    for_requested = pilot.control(r, requested)[0].reshape(received.shape)
+    torch.testing.assert_close(received, for_executed)
+    differs = (received - for_requested).abs().amax(-1) > 1e-3
+    assert differs[outside].sum() > 2000 and not differs[~outside].any()
+    # The ego's next state follows that control: the acceleration the simulator applied.
+    applied = r["next", "state", "accel"]
+    assert (applied - received[..., 1]).abs().max() < 1e-4
     # ...and counted per episode (reset to 0 with each new episode).
     count, prev = r["next", "shield_interventions"], r["shield_interventions"]
     assert torch.equal(count, prev + outside.long())
@@ -180,13 +227,16 @@ def test_shield_switched_off_allows_everything():
 
 
 def test_shield_without_pilot_state_raises_a_clear_error():
-    from torchrl.envs import TransformedEnv
+    from torchrl.envs import Compose, TransformedEnv
     from sadrl.envs import HighwayEnv
-    from sadrl.modules.pilot import Pilot
+    from sadrl.modules.pilot import Pilot, pilot_primer
     from sadrl.modules.shield import Shield
 
     base = HighwayEnv(random_traffic_bank(4))
     env = TransformedEnv(base, Shield.for_env(base, Pilot.for_env(base)))
     with pytest.raises(KeyError, match="pilot_primer"):
         env.reset()
-    assert PILOT_STATE
+    # With the primer in front, the same shield starts every episode with no maneuver and a mask.
+    env = TransformedEnv(base, Compose(pilot_primer(base.batch_size), Shield.for_env(base, Pilot.for_env(base))))
+    td = env.reset()
+    assert (td["pilot", "direction"] == 0).all() and td["action_mask"].shape == (1, 12) and td["action_mask"].any()
