@@ -3,6 +3,7 @@
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 from gymnasium.utils.env_checker import check_env
 
 from sadrl.envs import GYM_ID, HighwayGymEnv, HighwayVectorEnv
@@ -77,6 +78,19 @@ def test_hierarchical_view_passes_the_checker_and_publishes_the_mask(traffic):
     obs, info = env.reset(seed=0)
     assert env.action_space.n == 12 and obs["action_mask"].shape == (12,)
     assert np.array_equal(obs["action_mask"].astype(bool), info["action_mask"])
+    # Each simulator step: the control it receives, the pilot's for the executed and for the
+    # requested option (same observation and maneuver state), and the acceleration it applied.
+    base, pilot = env.unwrapped.env.base_env, env.unwrapped.pilot
+    steps, step = [], base._step
+
+    def spy(td):
+        out = step(td)
+        executed, requested = td["next", "executed_option"], td["option"]
+        steps.append((td["action"][0], pilot.control(td, executed)[0][0], pilot.control(td, requested)[0][0],
+                      bool(td["next", "shield_intervened"][0]), out["state", "accel"][0]))
+        return out
+
+    base._step = spy
     rng = np.random.default_rng(0)
     intervened = 0
     for _ in range(100):
@@ -88,6 +102,12 @@ def test_hierarchical_view_passes_the_checker_and_publishes_the_mask(traffic):
         if terminated or truncated:
             obs, info = env.reset()
     assert intervened > 0
+    redirected = 0
+    for received, for_executed, for_requested, replaced, applied in steps:
+        torch.testing.assert_close(received, for_executed)  # the simulator drives the replacement
+        redirected += replaced and bool((received - for_requested).abs().max() > 1e-3)
+        assert abs(float(applied - received[1])) < 1e-4  # and the ego follows that control
+    assert redirected > 0  # where the masked option would have driven otherwise
 
 
 def test_a_hierarchical_gym_step_is_one_decision():
