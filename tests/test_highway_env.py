@@ -116,6 +116,35 @@ def test_collision_with_a_stopped_car():
     assert out["terminated"].item() and out["reward"].item() == -1.0
 
 
+def test_a_collision_on_the_step_that_reaches_the_goal_counts_as_a_collision():
+    # The goal from s = 75 m is reached on step 13 (centre at 50 + 13 * 2 m); the stopped car
+    # 30 m ahead is hit on the same step (see the test above).
+    def end(goal, gap):
+        sc = free_road_goal(speed=20.0, goal=goal, horizon=100)
+        if gap is not None:
+            sc.tracks = stopped_car_ahead(gap=gap).tracks
+        k, reason, out = first_end(run_constant(HighwayEnv(bank(sc), seed=0), [0.0, 0.0], 100))
+        return k + 1, reason, out["reward"].item()
+
+    assert end((75.0, 250.0), None) == (13, Termination.GOAL_REACHED, 1.0)
+    assert end((900.0, 950.0), 30.0) == (13, Termination.COLLISION, -1.0)
+    assert end((75.0, 250.0), 30.0) == (13, Termination.COLLISION, -1.0)
+
+
+def test_termination_priority_collision_offroad_goal_standstill_timeout():
+    from itertools import combinations
+
+    from sadrl.envs.metrics import termination_code
+
+    order = [Termination.COLLISION, Termination.OFFROAD, Termination.GOAL_REACHED, Termination.STANDSTILL,
+             Termination.TIMEOUT]  # the arguments' order, highest priority first
+    for n in range(1, 6):
+        for held in combinations(range(5), n):
+            flags = [torch.tensor([k in held]) for k in range(5)]
+            assert Termination(int(termination_code(*flags))) is order[min(held)], held
+    assert int(termination_code(*[torch.tensor([False])] * 5)) == Termination.RUNNING
+
+
 def test_timeout_at_the_horizon_truncates():
     env = HighwayEnv(bank(free_road_goal(goal=(900.0, 950.0), horizon=40)), seed=0)
     k, reason, out = first_end(run_constant(env, [0.0, 0.0], 100))
