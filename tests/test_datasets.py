@@ -256,3 +256,43 @@ def test_a_wes_set_holds_easy_scenarios_at_the_stated_share(tmp_path):
     assert int((codes == int(Termination.GOAL_REACHED)).sum()) == 2  # exactly the easy share
     with pytest.raises(ValueError, match="easy_share"):
         build_synthetic_set(tmp_path / "bad", {"A": (1, 1)}, easy_share=1.5, stream=None)
+
+
+def test_a_lane_change_only_scenario_needs_6_5_s_before_the_maintain_collision(monkeypatch):
+    # Stand-ins for the drafts and their checks, told apart by the horizon: "maintain" collides
+    # after `crash` steps of 0.1 s; `in_lane`: braking in the lane solves it too.
+    from types import SimpleNamespace
+
+    from .scenarios import free_road_goal
+
+    cases = {101: dict(crash=64, in_lane=False, solvable=True),   # 6.4 s, only a lane change: dropped
+             102: dict(crash=66, in_lane=False, solvable=True),   # 6.6 s: kept
+             103: dict(crash=30, in_lane=True, solvable=True),    # braking solves it: kept however soon
+             104: dict(crash=64, in_lane=False, solvable=False)}  # nothing solves it: dropped
+    drafts = iter([free_road_goal(horizon=h) for _ in range(10) for h in cases])
+
+    def feasible_drafts(draw, count, stats, check_start=True):
+        batch = [draw() for _ in range(count)]
+        stats["generated"] += count
+        return batch, batch, torch.ones(count, dtype=torch.bool)
+
+    def outcomes(batch, with_steps=False):
+        return (torch.full((len(batch),), int(Termination.COLLISION)),
+                torch.tensor([cases[sc.horizon]["crash"] for sc in batch]))
+
+    def search(batch):
+        return SimpleNamespace(solvable=torch.tensor([cases[sc.horizon]["solvable"] for sc in batch]),
+                               solvable_in_lane=torch.tensor([cases[sc.horizon]["in_lane"] for sc in batch]))
+
+    monkeypatch.setattr(ds, "generate", lambda kind, gen, config: next(drafts))
+    monkeypatch.setattr(ds, "_feasible_drafts", feasible_drafts)
+    monkeypatch.setattr(ds, "maintain_outcomes", outcomes)
+    monkeypatch.setattr(ds, "search", search)
+    assert ds.MIN_REACTION == 6.5
+    # One batch of 10 drafts (cases in turn): 3 accepted, the others counted by reason.
+    accepted, stats = ds._select("A", 3, torch.Generator(), None, exclude_easy=True)
+    assert [sc.horizon for sc in accepted] == [102, 103, 102]
+    assert stats["too_little_time"] == 3 and stats["unsolvable"] == 2 and stats["generated"] == 10
+    # The next 8 drafts, with a longer reaction time: 6.6 s is too little now.
+    accepted, stats = ds._select("A", 2, torch.Generator(), None, exclude_easy=True, min_reaction=6.7)
+    assert [sc.horizon for sc in accepted] == [103, 103] and stats["too_little_time"] == 4
