@@ -1,6 +1,7 @@
 """Reading CommonRoad XML: every shared file, checked against SOURCES.md's independent statistics; bad input."""
 
 import re
+import warnings
 from pathlib import Path
 
 import pytest
@@ -100,13 +101,48 @@ MINIMAL = """<commonRoad timeStepSize="0.1" commonRoadVersion="2020a" benchmarkI
 def test_a_minimal_file(tmp_path):
     f = tmp_path / "ok.xml"
     f.write_text(MINIMAL)
-    sc = read_commonroad(f)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a well-formed file reads without any warning
+        sc = read_commonroad(f)
+    assert sc.skipped == []
     (ob,) = sc.obstacles
     assert ob.time.tolist() == [0, 1] and ob.x.tolist() == [10.0, 12.0] and ob.v.tolist() == [20.0, 20.0]
     (pp,) = sc.planning_problems
     assert (pp.x, pp.y, pp.v) == (0.0, 1.75, 15.0) and pp.goals[0].time == (10, 50)
     assert pp.goals[0].polygons[0][:, 0].max() == pytest.approx(92.0)
     assert sc.lanelets[1].centre[:, 1].tolist() == [1.75, 1.75]
+
+
+CIRCLE = """  <dynamicObstacle id="4">
+    <type>car</type>
+    <shape><circle><radius>1</radius></circle></shape>
+    <initialState>
+      <time><exact>0</exact></time>
+      <position><point><x>30</x><y>1.75</y></point></position>
+      <orientation><exact>0</exact></orientation>
+      <velocity><exact>20</exact></velocity>
+    </initialState>
+  </dynamicObstacle>
+"""
+REPEATED = """      <state><time><exact>1</exact></time><position><point><x>99</x><y>1.75</y></point></position>
+        <orientation><exact>0</exact></orientation><velocity><exact>5</exact></velocity></state>
+"""
+
+
+def test_a_skipped_shape_and_a_repeated_time_step_warn_and_nothing_else(tmp_path):
+    f = tmp_path / "odd.xml"
+    # Obstacle 2 gets a second state at step 1; obstacle 4 is a circle.
+    text = MINIMAL.replace("    </trajectory>", REPEATED + "    </trajectory>", 1)
+    f.write_text(text.replace("  <planningProblem", CIRCLE + "  <planningProblem", 1))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sc = read_commonroad(f)
+    messages = [str(w.message) for w in caught]
+    assert messages == [f"{f}: obstacle 2: 1 state(s) repeat a time step; the first state of each step is kept",
+                        f"{f}: obstacle 4 skipped: shape <circle> is not a rectangle"]
+    assert all(w.category is UserWarning for w in caught) and sc.skipped == messages
+    (ob,) = sc.obstacles  # the circle is gone; of step 1 the first state stays
+    assert ob.time.tolist() == [0, 1] and ob.x.tolist() == [10.0, 12.0]
 
 
 def test_malformed_xml_names_file_and_line(tmp_path):
