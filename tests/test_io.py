@@ -54,14 +54,27 @@ def test_an_atomic_write_replaces_and_leaves_no_temporary_file(tmp_path):
     assert target.read_bytes() == b"new" and [p.name for p in tmp_path.iterdir()] == ["a.txt"]
 
 
-def test_a_failed_write_leaves_the_old_file(tmp_path, monkeypatch):
-    target = tmp_path / "a.txt"
-    target.write_text("old")
+def _save_checkpoint(path, data):
+    from sadrl.trainers._common import save_checkpoint
 
-    def refuse(src, dst):
-        raise OSError(28, "No space left on device", str(dst))
+    return save_checkpoint(path, {"weights": torch.full((4,), float(len(data)))})
 
-    monkeypatch.setattr(os, "replace", refuse)
+
+@pytest.mark.parametrize("write", [atomic_write_bytes, _save_checkpoint], ids=["bytes", "checkpoint"])
+@pytest.mark.parametrize("fails", ["fsync", "replace"])  # mid-write (data in the temporary file) or at the rename
+def test_a_failed_write_leaves_the_old_file(tmp_path, monkeypatch, write, fails):
+    from sadrl.trainers._common import load_checkpoint
+
+    target = tmp_path / "a.pt"
+    _save_checkpoint(target, b"good")
+    old = target.read_bytes()
+
+    def refuse(*args):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, fails, refuse)
     with pytest.raises(OSError, match="No space"):
-        atomic_write_bytes(target, b"new")
-    assert target.read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["a.txt"]
+        write(target, b"new bytes")
+    monkeypatch.undo()
+    assert target.read_bytes() == old and [p.name for p in tmp_path.iterdir()] == ["a.pt"]
+    assert load_checkpoint(target)["weights"].tolist() == [4.0] * 4
