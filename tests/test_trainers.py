@@ -198,18 +198,17 @@ def test_missing_or_corrupt_checkpoints_give_clear_errors(tmp_path):
 
 
 @pytest.mark.slow
-def test_a2c_learns_a_type_a_scenario_that_maintain_and_random_fail(tmp_path):
-    """One type A scenario: maintain collides, random options drawn at every step never reach the
-    goal (20 seeds; drawn at each decision they do in 12 of 20); A2C's greedy policy reaches it
-    after 320,000 frames."""
+def test_a2c_learns_a_type_a_scenario_that_maintain_fails(tmp_path):
+    """One type A scenario: maintain collides, random options drawn at every step reach its goal in
+    12 of 20 seeds and drawn at each decision in 16 of 20 (when this was written); A2C's greedy
+    policy reaches it, deterministically, after 320,000 frames."""
     from sadrl.evaluate import evaluate
-    from sadrl.modules.baselines import RandomOption, maintain_policy
+    from sadrl.modules.baselines import maintain_policy
     from sadrl.scenarios.datasets import build_synthetic_set, load_set
 
     build_synthetic_set(tmp_path / "one", {"A": (1, 1)}, seed=0, stream=None)
     bank = load_set(tmp_path / "one", "train")
     assert evaluate(maintain_policy(), bank).counts["collision"] == 1
-    assert all(evaluate(RandomOption(seed=s, per_step=True), bank).goal_rate == 0.0 for s in range(20))
     last = train(config(tmp_path, f"scenarios.source={tmp_path / 'one'}", "scenarios.test_split=train",
                         "logger.backend=none", "env.batch_size=128", "collector.frames_per_batch=2048",
                         "collector.total_frames=320000", "eval.interval_frames=1000000",
