@@ -38,6 +38,17 @@ def test_on_policy_losses_learn_from_decision_steps_only(tmp_path):
     assert 0.0 <= last["train/share_sampled_not_greedy"] <= 1.0 and last["train/policy_entropy"] > 0
 
 
+def test_a_batch_without_decisions_is_collected_and_not_learned_from(tmp_path):
+    # Two sub-envs, 4 steps per batch, options held 5 s: most batches hold no decision.
+    last = train(config(tmp_path, "env.batch_size=2", "collector.frames_per_batch=8", "collector.total_frames=160",
+                        "options.decision_period=5.0", "logger.backend=none", "eval.interval_frames=160",
+                        "checkpoint.interval_frames=160"))
+    assert last["frames"] == 160
+    state = load_checkpoint(tmp_path / "a2c.pt")
+    steps = {int(v["step"]) for v in state["optim"]["state"].values()}
+    assert 1 <= steps.pop() < 160 // 8  # some updates, fewer than the batches
+
+
 def test_the_critic_can_learn_at_every_step(tmp_path):
     weights = {}
     for where in ("decisions", "all"):

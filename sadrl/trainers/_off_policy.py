@@ -58,7 +58,9 @@ def train(cfg: DictConfig, algo: str = "dqn") -> dict:
     learn_start, seen = int(cfg.buffer.learn_start), 0
     scalars: dict = {}
     for batch in loop.batches():
-        buffer.extend(decision_transitions(batch, float(cfg.loss.gamma)))
+        decision = batch.get("decision", None)
+        if decision is None or bool(decision.any()):  # a batch where every option ran on adds nothing
+            buffer.extend(decision_transitions(batch, float(cfg.loss.gamma)))
         explore.step(batch.numel())
         seen += batch.numel()
         if seen >= learn_start:  # after a resume the buffer fills again first

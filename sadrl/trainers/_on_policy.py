@@ -52,7 +52,12 @@ def train(cfg: DictConfig, algo: str = "a2c") -> dict:
         # value of going on with the running option), where a batch's unfinished options bootstrap.
         decision_advantages(batch, critic, float(cfg.loss.gamma), float(cfg.loss.gae_lambda))
         steps = batch.reshape(-1)
-        flat = steps[steps["decision"]] if "decision" in steps.keys() else steps
+        decision = steps.get("decision", None)
+        if decision is not None and not bool(decision.any()):  # every option ran on: nothing to learn from
+            frames += batch.numel()
+            loop.after_update(batch, frames, {"train/decisions": 0})
+            continue
+        flat = steps if decision is None else steps[decision]
         epochs, size = (int(cfg.loss.epochs), int(cfg.loss.minibatch_size)) if algo == "ppo" else (1, flat.numel())
         critic_on_steps = str(cfg.loss.get("critic_steps", "decisions")) == "all"
         for _ in range(epochs):
