@@ -46,6 +46,15 @@ def smdp_gae(reward: Tensor, value: Tensor, next_value: Tensor, done: Tensor, te
     return advantage, advantage + value
 
 
+def _decisions(batch: TensorDictBase, like: Tensor) -> tuple[Tensor, Tensor]:
+    """``(decision, next_decision)`` of a ``[..., T]`` batch: whether step ``t`` (and ``t + 1``) is a
+    decision; every step is one without a ``"decision"`` key, and the step after the last counts as one."""
+    decision = batch.get("decision", None)
+    if decision is None:
+        decision = torch.ones_like(like, dtype=torch.bool)
+    return decision, torch.cat((decision[..., 1:], torch.ones_like(decision[..., :1])), dim=-1)
+
+
 @torch.no_grad()
 def decision_advantages(batch: TensorDictBase, critic, gamma: float, lmbda: float) -> TensorDictBase:
     """Write ``"advantage"``, ``"value_target"`` and ``"state_value"`` into a collected ``[B, T]`` batch.
@@ -57,10 +66,7 @@ def decision_advantages(batch: TensorDictBase, critic, gamma: float, lmbda: floa
     value = batch.get("state_value")[..., 0]
     next_value = critic(batch.get("next").copy()).get("state_value")[..., 0]
     nxt = batch.get("next")
-    decision = batch.get("decision", None)
-    if decision is None:
-        decision = torch.ones_like(value, dtype=torch.bool)
-    next_decision = torch.cat((decision[..., 1:], torch.ones_like(decision[..., :1])), dim=-1)
+    _, next_decision = _decisions(batch, value)
     advantage, target = smdp_gae(nxt.get("reward")[..., 0], value, next_value, nxt.get("done")[..., 0],
                                  nxt.get("terminated")[..., 0], next_decision, gamma, lmbda)
     batch.set("advantage", advantage[..., None])
@@ -84,11 +90,8 @@ def decision_transitions(batch: TensorDictBase, gamma: float) -> TensorDictBase:
     """
     nxt = batch.get("next")
     reward = nxt.get("reward")[..., 0]
-    decision = batch.get("decision", None)
-    if decision is None:
-        decision = torch.ones_like(reward, dtype=torch.bool)
+    decision, next_decision = _decisions(batch, reward)
     T = reward.shape[-1]
-    next_decision = torch.cat((decision[..., 1:], torch.ones_like(decision[..., :1])), dim=-1)
     stop = next_decision | nxt.get("done")[..., 0]
     ret, steps, end = torch.empty_like(reward), torch.empty_like(reward, dtype=torch.long), torch.empty_like(
         reward, dtype=torch.long)
