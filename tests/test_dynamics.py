@@ -144,9 +144,9 @@ def test_reversing_still_works_with_allow_reverse():
 def test_full_steering_range_at_speed_matches_a_float32_reference():
     """Steering swept to its limits (+-1.066 rad) at 2 to 48 m/s for 10 s: float32 rounding
     reaches about 2 mm in position (1e-3 no longer holds), as much as in a plain float32 RK4 of the
-    reference; our rollout stays within 1/20 of that float32 error of that one (the two float32
-    rollouts differ in how their sin and cos round, numpy's by version, and the rounding accumulates
-    over 100 steps: 2.3e-5 m here with numpy 2.4)."""
+    reference; our rollout stays within 5e-5 m of that one, 1/40 of that float32 error (the two
+    float32 rollouts differ in how their sin and cos round, numpy's by version, accumulated over
+    the steps: 2.3e-5 m with numpy 2.4, below 1e-5 m with numpy 2.3)."""
     p = parameters_vehicle2()
     batch = 8
     t = torch.arange(STEPS, dtype=torch.float64) * DT
@@ -164,7 +164,7 @@ def test_full_steering_range_at_speed_matches_a_float32_reference():
         ref32 = _reference_rk4(x0[i].numpy(), controls[i].numpy().astype(np.float32), p, np.float32)
         at_limit += np.abs(ref[:, 2]).max() > 1.0
         err, err32 = np.abs(ours[i] - ref)[:, :2].max(), np.abs(ref32 - ref)[:, :2].max()
-        assert np.abs(ours[i] - ref32)[:, :2].max() < max(1e-5, err32 / 20)
+        assert np.abs(ours[i] - ref32)[:, :2].max() < 5e-5
         assert err < 5e-3 and err == pytest.approx(err32, rel=0.1, abs=1e-5)
         worst = max(worst, err)
     assert at_limit >= 6 and worst > 1e-3  # the steering limit is reached; the 1e-3 bound above would fail
