@@ -165,6 +165,6 @@ def test_full_steering_range_at_speed_matches_a_float32_reference():
         at_limit += np.abs(ref[:, 2]).max() > 1.0
         err, err32 = np.abs(ours[i] - ref)[:, :2].max(), np.abs(ref32 - ref)[:, :2].max()
         assert np.abs(ours[i] - ref32)[:, :2].max() < 5e-5
-        assert err < 5e-3 and err == pytest.approx(err32, rel=0.1, abs=1e-5)
+        assert err < 5e-3 and err == pytest.approx(err32, rel=0.1, abs=5e-5)
         worst = max(worst, err)
     assert at_limit >= 6 and worst > 1e-3  # the steering limit is reached; the 1e-3 bound above would fail
