@@ -15,7 +15,8 @@ from sadrl.evaluate import evaluate
 from sadrl.modules.baselines import RuleBasedDriver, maintain_policy
 from sadrl.modules.options import option_index
 from sadrl.modules.shield import safest_allowed
-from sadrl.scenarios.datasets import ensure_default_set, load_set
+from sadrl.scenarios.building import ensure_default_set
+from sadrl.scenarios.cache import load_set
 
 LEAD, GAP = NEIGHBOR_SLOTS.index("lead"), NEIGHBOR_FEATURES.index("gap")
 SENSOR_RANGE = 100.0  # [m], HighwayConfig().sensor_range: the scale of the gap feature

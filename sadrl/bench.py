@@ -9,9 +9,9 @@ import time
 
 import torch
 
-from sadrl.envs.builders import random_traffic_bank
 from sadrl.envs.config import HighwayConfig
 from sadrl.envs.highway import HighwayEnv
+from sadrl.scenarios.builders import random_traffic_bank
 
 __all__ = ["machine_info", "bench_env", "bench_stack"]
 

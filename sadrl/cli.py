@@ -81,7 +81,8 @@ def _bench(args: argparse.Namespace) -> int:
 def _inspect(args: argparse.Namespace) -> int:
     import warnings
 
-    from sadrl.envs.commonroad import CommonRoadError, read_commonroad
+    from sadrl.scenarios.commonroad_read import read_commonroad
+    from sadrl.scenarios.commonroad_types import CommonRoadError
 
     failed = 0
     for path in args.files:
@@ -113,7 +114,7 @@ def _inspect(args: argparse.Namespace) -> int:
 def _build(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from sadrl.scenarios import datasets as ds
+    from sadrl.scenarios import building as ds
 
     if args.from_dir:
         files = sorted(Path(args.from_dir).glob("*.xml"))
@@ -148,7 +149,7 @@ def _build(args: argparse.Namespace) -> int:
 def _render(args: argparse.Namespace) -> int:
     import warnings
 
-    from sadrl.envs.commonroad import read_commonroad
+    from sadrl.scenarios.commonroad_read import read_commonroad
     from sadrl.scenarios.from_commonroad import extract_ego_scenarios, scenario_from_commonroad
     from sadrl.scenarios.render import render_scenario
 
@@ -171,7 +172,8 @@ def _evaluate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from sadrl.evaluation_report import evaluate_sets, markdown_table, write_report
-    from sadrl.scenarios.datasets import ensure_default_set, load_set
+    from sadrl.scenarios.building import ensure_default_set
+    from sadrl.scenarios.cache import load_set
 
     for spec in args.policies:  # before the sets load (or the default set is built)
         if spec.endswith(".pt") and not Path(spec).is_file():

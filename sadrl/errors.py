@@ -7,7 +7,7 @@ exception is a bug and keeps its traceback. ``SADRL_DEBUG=1`` in the environment
 ``sadrl --debug``) shows the traceback of user errors too.
 
 What counts as a user error (:func:`is_user_error`): :class:`UserError` and its subclasses,
-``ValueError`` (config checks, :class:`~sadrl.envs.commonroad.CommonRoadError`), the file errors
+``ValueError`` (config checks, :class:`~sadrl.scenarios.commonroad_types.CommonRoadError`), the file errors
 ``FileNotFoundError``, ``FileExistsError``, ``IsADirectoryError``, ``NotADirectoryError`` and
 ``PermissionError``, and :class:`~sadrl.trainers._common.CheckpointError`.
 

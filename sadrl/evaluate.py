@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import torch
 from tensordict.nn import TensorDictModuleBase
@@ -76,6 +77,7 @@ def evaluate(
     shield: ShieldConfig | None = None,
     device: torch.device | str | None = None,
     deterministic: bool = True,
+    progress: Callable[[int], None] | None = None,
 ) -> EvalResult:
     """Run ``policy`` once on every scenario of ``bank``.
 
@@ -89,6 +91,7 @@ def evaluate(
         config, options, shield: environment, option and shield settings.
         device: where to run (default: CPU).
         deterministic: run stochastic policies in their deterministic mode.
+        progress: hears ``progress(k)`` as ``k`` more episodes end (``S`` in all).
 
     Returns:
         The termination reason, length and shield interventions of every episode.
@@ -124,9 +127,13 @@ def evaluate(
                 length = torch.where(ended, t + 1, length)
                 if hierarchical:
                     count = torch.where(ended, nxt["shield_interventions"].reshape(B), count)
+                if progress is not None and (k := int(ended[:n].sum())):
+                    progress(k)
                 if bool((code != 0).all()):
                     break
                 td = step_mdp(td, keep_other=True)
             codes[idx], steps[idx], interventions[idx] = code[:n], length[:n], count[:n]
+            if progress is not None and (k := int((code[:n] == 0).sum())):  # still running at the limit
+                progress(k)
     base.fix_scenarios(None)
     return EvalResult(codes=codes.cpu(), steps=steps.cpu(), interventions=interventions.cpu())

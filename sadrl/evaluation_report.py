@@ -14,7 +14,7 @@ from tensordict.nn import TensorDictModuleBase
 from sadrl.envs.bank import ScenarioBank
 from sadrl.envs.metrics import REASONS
 from sadrl.evaluate import evaluate
-from sadrl.io import atomic_write_text
+from sadrl.io import STDERR, atomic_write_text, progress_bar
 
 __all__ = ["load_policy", "evaluate_sets", "markdown_table", "csv_text"]
 
@@ -84,15 +84,21 @@ def checkpoint_policy(path: str, bank: ScenarioBank) -> tuple[TensorDictModuleBa
     return policy, True
 
 
-def evaluate_sets(policies: list[str], banks: dict[str, ScenarioBank]) -> list[dict]:
-    """One row per policy and set: scenarios, G in percent and the share of every reason."""
+def evaluate_sets(policies: list[str], banks: dict[str, ScenarioBank], stream=STDERR) -> list[dict]:
+    """One row per policy and set: scenarios, G in percent and the share of every reason.
+
+    A progress bar of the episodes run goes to ``stream`` (None: none; see :func:`sadrl.io.progress_bar`).
+    """
     rows = []
-    for spec in policies:
-        for name, bank in banks.items():
-            policy, hierarchical = load_policy(spec, bank)
-            result = evaluate(policy, bank, hierarchical=hierarchical)
-            rows.append({"policy": spec, "set": name, "scenarios": result.episodes,
-                         "G_percent": 100.0 * result.goal_rate, **{r: s for r, s in result.shares.items()}})
+    total = len(policies) * sum(bank.batch_size[0] for bank in banks.values())
+    with progress_bar(total, "evaluating", stream, unit="episode") as bar:
+        for spec in policies:
+            for name, bank in banks.items():
+                bar.set_postfix_str(f"{spec} on {name}", refresh=False)
+                policy, hierarchical = load_policy(spec, bank)
+                result = evaluate(policy, bank, hierarchical=hierarchical, progress=bar.update)
+                rows.append({"policy": spec, "set": name, "scenarios": result.episodes,
+                             "G_percent": 100.0 * result.goal_rate, **{r: s for r, s in result.shares.items()}})
     return rows
 
 

@@ -56,7 +56,7 @@ def load_experiment(name: str) -> dict:
 
 def _set_folder(name: str, spec: dict) -> Path:
     """A named set of the experiment: ``default``, or built from ``spec`` on first use."""
-    from sadrl.scenarios.datasets import default_set_dir, ensure_default_set, build_synthetic_set
+    from sadrl.scenarios.building import build_synthetic_set, default_set_dir, ensure_default_set
 
     if name == "default":
         return ensure_default_set()
@@ -70,7 +70,7 @@ def _set_folder(name: str, spec: dict) -> Path:
 
 def _eval_banks(spec: dict, folders: dict[str, Path]) -> dict:
     """``{label: bank}`` for the experiment's evaluation sets (``set``, ``split``, ``kinds``, ``count``)."""
-    from sadrl.scenarios.datasets import load_set
+    from sadrl.scenarios.cache import load_set
 
     banks = {}
     for label, e in spec["evaluate"].items():

@@ -1,4 +1,4 @@
-"""Small I/O helpers: atomic writes, so an interrupted run never leaves a half-written file.
+"""Small I/O helpers: atomic writes, so an interrupted run never leaves a half-written file; progress bars.
 
 Files and folders made here get the permissions any other program's would: the kernel applies
 the user's umask (``0o666 & ~umask`` for files, ``0o777 & ~umask`` for folders), so under the
@@ -15,7 +15,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_json", "make_temp_dir", "STDOUT", "STDERR"]
+__all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_json", "make_temp_dir", "progress_bar", "STDOUT",
+           "STDERR"]
 
 _TRIES = 100
 
@@ -89,5 +90,35 @@ class _Current:
     def flush(self) -> None:
         getattr(sys, self.name).flush()
 
+    def isatty(self) -> bool:
+        return _isatty(getattr(sys, self.name))
+
 
 STDOUT, STDERR = _Current("stdout"), _Current("stderr")
+
+#: Least seconds between two redraws of a progress bar: on a terminal, and elsewhere (a log file, a pipe).
+TERMINAL_REFRESH, LOG_REFRESH = 0.1, 60.0
+
+
+def _isatty(stream) -> bool:
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError, OSError):  # no such method, or a closed file
+        return False
+
+
+def progress_bar(total: int, desc: str, stream=STDERR, unit: str = "it"):
+    """A ``tqdm`` bar on ``stream`` (None: no output): count, rate, elapsed time and time left.
+
+    On a terminal it redraws at most every :data:`TERMINAL_REFRESH` seconds. On anything else
+    (a log file, a pipe, a captured stream) at most every :data:`LOG_REFRESH` seconds and once
+    at the end, so that a log gets a line a minute, not one per update. Use it as a context
+    manager (it ends its line when closed) and move it with ``update(n)``.
+    """
+    from tqdm import tqdm
+
+    if stream is None:
+        return tqdm(total=total, disable=True)
+    refresh = TERMINAL_REFRESH if _isatty(stream) else LOG_REFRESH
+    return tqdm(total=total, desc=desc, file=stream, unit=unit, mininterval=refresh, maxinterval=max(refresh, 10.0),
+                dynamic_ncols=True)

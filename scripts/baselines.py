@@ -22,7 +22,8 @@ from sadrl.io import atomic_write_json  # noqa: E402
 from sadrl.modules.baselines import RandomOption, RuleBasedDriver, maintain_policy, untrained_actor  # noqa: E402
 from sadrl.modules.hierarchy import make_env  # noqa: E402
 from sadrl.modules.shield import ShieldConfig  # noqa: E402
-from sadrl.scenarios.datasets import KINDS, ensure_default_set, load_set  # noqa: E402
+from sadrl.scenarios.building import ensure_default_set, KINDS  # noqa: E402
+from sadrl.scenarios.cache import load_set  # noqa: E402
 
 
 def main() -> int:

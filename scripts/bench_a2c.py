@@ -71,8 +71,9 @@ def bench_sb3(frames: int, threads: int) -> dict | None:
         return None
     import torch
 
-    from sadrl.modules.gym_view import HighwayOptionsGymEnv
-    from sadrl.scenarios.datasets import ensure_default_set, load_set
+    from sadrl.gym_views import HighwayOptionsGymEnv
+    from sadrl.scenarios.building import ensure_default_set
+    from sadrl.scenarios.cache import load_set
 
     torch.set_num_threads(threads)
     bank = load_set(ensure_default_set(), "train")

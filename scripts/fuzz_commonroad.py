@@ -3,7 +3,7 @@
     python scripts/fuzz_commonroad.py [--count 10000] [--seed 0] [--shared ../shared/scenarios]
                                       [--json results/fuzz/commonroad.json]
 
-Input ``i`` is a mutation (:func:`sadrl.envs.commonroad_fuzz.mutate`) of recording ``i mod R``
+Input ``i`` is a mutation (:func:`sadrl.scenarios.commonroad_fuzz.mutate`) of recording ``i mod R``
 of ``commonroad/`` and ``commonroad-synthetic/``, with its own generator seeded from ``seed``
 and ``i``. Each is read, converted into a bank and validated; the counts per outcome
 (CommonRoadError, loaded, nothing to convert, other) are printed per kind of mutation, with a
@@ -34,7 +34,7 @@ def main() -> int:
     import torch
 
     from sadrl.bench import machine_info
-    from sadrl.envs.commonroad_fuzz import fuzz
+    from sadrl.scenarios.commonroad_fuzz import fuzz
 
     torch.set_num_threads(1)
     files = sorted(p for d in ("commonroad", "commonroad-synthetic") for p in (args.shared / d).glob("*.xml"))

@@ -28,9 +28,9 @@ LOSSES = ("train/loss_objective", "train/loss_critic", "train/loss", "train/loss
 
 def episodes() -> dict[str, list[int]]:
     """Termination code and length of each episode of the baselines on 8 scenarios per synthetic type (seed 7)."""
-    from sadrl.envs.builders import make_bank
     from sadrl.evaluate import evaluate
     from sadrl.modules.baselines import RandomOption, RuleBasedDriver, maintain_policy
+    from sadrl.scenarios.builders import make_bank
     from sadrl.scenarios.synthetic import generate
 
     gen = torch.Generator().manual_seed(7)

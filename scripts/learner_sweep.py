@@ -32,7 +32,7 @@ from sadrl.bench import machine_info  # noqa: E402
 from sadrl.evaluate import evaluate  # noqa: E402
 from sadrl.evaluation_report import load_policy  # noqa: E402
 from sadrl.io import atomic_write_json  # noqa: E402
-from sadrl.scenarios.datasets import load_set  # noqa: E402
+from sadrl.scenarios.cache import load_set  # noqa: E402
 
 #: label -> overrides of the A2C trainer's config.
 SETTINGS = {

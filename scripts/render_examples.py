@@ -12,7 +12,7 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from sadrl.envs.commonroad import read_commonroad  # noqa: E402
+from sadrl.scenarios.commonroad_read import read_commonroad  # noqa: E402
 from sadrl.scenarios.from_commonroad import scenario_from_commonroad  # noqa: E402
 from sadrl.scenarios.render import render_scenario  # noqa: E402
 from sadrl.scenarios.synthetic import generate  # noqa: E402

@@ -1,6 +1,7 @@
 """Small named hand-built scenarios for the environment tests."""
 
-from sadrl.envs.builders import Scenario, arc_road, follow_lane, make_bank, straight_road
+from sadrl.scenarios.builders import arc_road, follow_lane, make_bank, straight_road
+from sadrl.scenarios.types import Scenario
 
 LANE = 3.5
 

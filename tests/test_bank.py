@@ -4,8 +4,8 @@ import pytest
 import torch
 
 from sadrl.envs.bank import BankError
-from sadrl.envs.builders import make_bank, random_traffic_bank
 from sadrl.envs.highway import HighwayEnv
+from sadrl.scenarios.builders import make_bank, random_traffic_bank
 
 from .scenarios import free_road_goal, stopped_car_ahead
 

@@ -3,12 +3,12 @@
 import pytest
 import torch
 
-from sadrl.envs.builders import make_bank, random_traffic_bank
 from sadrl.envs.metrics import REASONS
 from sadrl.evaluate import evaluate
 from sadrl.modules.baselines import ConstantOption, RandomOption, RuleBasedDriver, maintain_policy
 from sadrl.modules.options import option_index
 from sadrl.modules.shield import ShieldConfig
+from sadrl.scenarios.builders import make_bank, random_traffic_bank
 from sadrl.scenarios.synthetic import generate
 
 

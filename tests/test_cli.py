@@ -63,10 +63,10 @@ def test_render_writes_a_png(tmp_path, capsys):
 
 
 def test_evaluate_baselines_and_a_checkpoint_writes_markdown_and_csv(tmp_path, capsys):
-    import sadrl.scenarios.datasets as ds
-    from sadrl.envs.builders import random_traffic_bank
+    import sadrl.scenarios.building as ds
     from sadrl.modules.hierarchy import make_env
     from sadrl.modules.networks import make_option_actor, make_q_network
+    from sadrl.scenarios.builders import random_traffic_bank
     from sadrl.trainers._common import save_checkpoint
 
     ds.build_synthetic_set(tmp_path / "set", {"A": (1, 2)}, seed=0, stream=None, workers=1)

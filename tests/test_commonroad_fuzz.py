@@ -3,8 +3,8 @@
 import re
 from collections import Counter
 
-from sadrl.envs.commonroad_fuzz import KINDS, MARKER, check, fuzz, hostile_doctypes, xinclude
-from sadrl.envs.commonroad_limits import DEFAULT_LIMITS
+from sadrl.scenarios.commonroad_fuzz import KINDS, MARKER, check, fuzz, hostile_doctypes, xinclude
+from sadrl.scenarios.commonroad_limits import DEFAULT_LIMITS
 
 from .test_commonroad_read import MINIMAL, SHARED, needs_shared
 

@@ -14,9 +14,10 @@ import numpy as np
 import pytest
 import torch
 
-from sadrl.envs.commonroad import read_commonroad, write_commonroad
-from sadrl.scenarios.from_commonroad import commonroad_from_scenario
+from sadrl.scenarios.commonroad_read import read_commonroad
+from sadrl.scenarios.commonroad_write import write_commonroad
 from sadrl.scenarios.synthetic import generate
+from sadrl.scenarios.to_commonroad import commonroad_from_scenario
 
 from .test_commonroad_read import SHARED, _files
 

@@ -6,9 +6,10 @@ import warnings
 import numpy as np
 import pytest
 
-from sadrl.envs.builders import bank_nbytes, make_bank
-from sadrl.envs.commonroad import CommonRoadError, read_commonroad
-from sadrl.envs.commonroad_limits import DEFAULT_LIMITS, ReadLimits
+from sadrl.scenarios.builders import bank_nbytes, make_bank
+from sadrl.scenarios.commonroad_limits import DEFAULT_LIMITS, ReadLimits
+from sadrl.scenarios.commonroad_read import read_commonroad
+from sadrl.scenarios.commonroad_types import CommonRoadError
 from sadrl.scenarios.from_commonroad import extract_ego_scenarios, scenario_from_commonroad
 
 from .test_commonroad_read import MINIMAL, _files, needs_shared

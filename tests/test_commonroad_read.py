@@ -6,8 +6,9 @@ from pathlib import Path
 
 import pytest
 
-import sadrl.envs.commonroad as cr
-from sadrl.envs.commonroad import CommonRoadError, read_commonroad
+from sadrl.scenarios.commonroad_limits import ReadLimits
+from sadrl.scenarios.commonroad_read import read_commonroad
+from sadrl.scenarios.commonroad_types import CommonRoadError
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "scenarios"
 needs_shared = pytest.mark.skipif(not SHARED.is_dir(), reason=f"no shared scenarios at {SHARED}")
@@ -184,7 +185,7 @@ def test_files_above_the_size_bound_are_refused(tmp_path):
     f = tmp_path / "big.xml"
     f.write_text(MINIMAL)
     with pytest.raises(CommonRoadError, match=r"big.xml: \d+ bytes, above the limit of 100 bytes"):
-        read_commonroad(f, limits=cr.ReadLimits(max_bytes=100))
+        read_commonroad(f, limits=ReadLimits(max_bytes=100))
 
 
 def test_wrong_root_and_version(tmp_path):

@@ -7,9 +7,10 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
-import sadrl.envs.commonroad as cr
 import sadrl.io
-from sadrl.envs.commonroad import commonroad_xml, read_commonroad, validate_commonroad_xml, write_commonroad
+import sadrl.scenarios.commonroad_write as cr
+from sadrl.scenarios.commonroad_read import read_commonroad
+from sadrl.scenarios.commonroad_write import commonroad_xml, validate_commonroad_xml, write_commonroad
 
 from .test_commonroad_read import MINIMAL, SHARED, _files, needs_shared
 

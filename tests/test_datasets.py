@@ -6,13 +6,17 @@ import shutil
 import pytest
 import torch
 
-import sadrl.scenarios.datasets as ds
+import sadrl.scenarios.building as ds
+import sadrl.scenarios.cache as cache
+import sadrl.scenarios.selection as selection
 from sadrl.cli import main
-from sadrl.envs.builders import make_bank
 from sadrl.envs.metrics import Termination
-from sadrl.envs.commonroad import commonroad_xml, read_commonroad
-from sadrl.scenarios.from_commonroad import commonroad_from_scenario, scenario_from_commonroad
+from sadrl.scenarios.builders import make_bank
+from sadrl.scenarios.commonroad_read import read_commonroad
+from sadrl.scenarios.commonroad_write import commonroad_xml
+from sadrl.scenarios.from_commonroad import scenario_from_commonroad
 from sadrl.scenarios.synthetic import generate
+from sadrl.scenarios.to_commonroad import commonroad_from_scenario
 from sadrl.scenarios.verify import maintain_outcomes
 
 from .test_commonroad_read import SHARED, needs_shared
@@ -59,38 +63,38 @@ def test_the_same_seed_builds_the_same_files(built, tmp_path):
     for f in files:
         assert (again / f.relative_to(out)).read_bytes() == f.read_bytes()
     for split in ("train", "test"):  # the caches written by the build hold what loading the files gives
-        cached = ds.load_set(again, split)
+        cached = cache.load_set(again, split)
         fresh = make_bank([scenario_from_commonroad(read_commonroad(f)) for f in sorted((again / split).glob("*/*.xml"))])
         assert torch.equal(cached.veh_x, fresh.veh_x) and torch.equal(cached.lane_xy, fresh.lane_xy)
 
 
 def test_a_failing_worker_names_its_part(tmp_path):
-    part = ds._Part(str(tmp_path / "x"), "train", "nonsense", 1, 0, 0, 0, ds.SyntheticConfig(), True, False)
-    with pytest.raises(RuntimeError, match="building train/nonsense failed in a worker"):
-        ds._run_in_worker(part, lambda k: None, tmp_path)
+    parts = [ds._Part(str(tmp_path / kind), "train", kind, 1, 0, 0, 0, ds.SyntheticConfig(), True, False)
+             for kind in ("A", "nonsense")]
+    with pytest.raises(RuntimeError, match="building train/nonsense failed in a worker: ValueError"):
+        ds._run_parts(parts, workers=2, stream=None)
 
 
 def test_load_uses_the_cache_until_a_file_changes(built, monkeypatch):
     out, _ = built
-    bank = ds.load_set(out, "train")
+    bank = cache.load_set(out, "train")
     assert bank.batch_size[0] == 6
     calls = []
-    real = ds.read_commonroad
-    monkeypatch.setattr(ds, "read_commonroad", lambda p: calls.append(p) or real(p))
-    again = ds.load_set(out, "train")
+    real = cache.read_commonroad
+    monkeypatch.setattr(cache, "read_commonroad", lambda p: calls.append(p) or real(p))
+    again = cache.load_set(out, "train")
     assert calls == [] and torch.equal(again.veh_x, bank.veh_x)
     f = sorted((out / "train" / "A").glob("*.xml"))[0]
     f.write_bytes(f.read_bytes())  # same content, new modification time: the cache must not be trusted
-    ds.load_set(out, "train")
+    cache.load_set(out, "train")
     assert len(calls) == 6
 
 
 def test_a_corrupt_cache_is_rebuilt(built):
     out, _ = built
-    ds.load_set(out, "test", kinds=["B"])
-    cache = out / "test" / ".bank-B.pt"
-    cache.write_bytes(b"not a checkpoint")
-    assert ds.load_set(out, "test", kinds=["B"]).batch_size[0] == 1
+    cache.load_set(out, "test", kinds=["B"])
+    (out / "test" / ".bank-B.pt").write_bytes(b"not a checkpoint")
+    assert cache.load_set(out, "test", kinds=["B"]).batch_size[0] == 1
 
 
 def test_an_interrupted_build_leaves_nothing_that_looks_whole(tmp_path, monkeypatch):
@@ -141,7 +145,7 @@ def test_real_road_set_splits_by_recording(tmp_path):
     manifest = ds.build_real_road_set(tmp_path / "real", files, test_share=0.5, seed=0, stream=None)
     train, test = (set(manifest["splits"][s]["real"]["recordings"]) for s in ("train", "test"))
     assert train and test and not train & test and train | test == {f.name for f in files}
-    bank = ds.load_set(tmp_path / "real", "test")
+    bank = cache.load_set(tmp_path / "real", "test")
     assert bank.batch_size[0] == manifest["splits"]["test"]["real"]["count"] > 0
     shares = manifest["splits"]["test"]["real"]["maintain_shares"]
     assert sum(shares.values()) == pytest.approx(1.0) and shares["offroad"] == 0.0  # keep lane follows the road
@@ -152,7 +156,7 @@ def test_real_road_set_splits_by_recording(tmp_path):
 @needs_shared
 def test_real_road_egos_of_near_constant_speed(tmp_path):
     """The free-flow filter keeps only egos whose recorded speed varies within the bound."""
-    from sadrl.envs.commonroad import read_commonroad as read
+    from sadrl.scenarios.commonroad_read import read_commonroad as read
     from sadrl.scenarios.from_commonroad import extract_ego_scenarios
 
     recording = read(SHARED / "commonroad" / "DEU_LocationAUpper26-1_26752_T-827.cr.xml")
@@ -184,8 +188,8 @@ def recordings_with_a_broken_one(tmp_path):
 
 
 def test_a_recording_that_does_not_read_is_skipped_and_named(recordings_with_a_broken_one, tmp_path, capsys):
-    from sadrl.envs.commonroad import CommonRoadError
     from sadrl.io import STDERR
+    from sadrl.scenarios.commonroad_types import CommonRoadError
 
     folder = recordings_with_a_broken_one
     broken = folder / "DEU_Truncated-1_1_T-1.xml"
@@ -199,7 +203,7 @@ def test_a_recording_that_does_not_read_is_skipped_and_named(recordings_with_a_b
     alone = ds.build_real_road_set(tmp_path / "alone", [folder / n for n in SMALL], test_share=0.5, seed=0, stream=None)
     assert manifest["splits"] == alone["splits"] and alone["skipped"] == []
     assert json.loads((tmp_path / "real" / "manifest.json").read_text())["skipped"] == [skip]
-    assert ds.load_set(tmp_path / "real", "train").batch_size[0] == manifest["splits"]["train"]["real"]["count"] > 0
+    assert cache.load_set(tmp_path / "real", "train").batch_size[0] == manifest["splits"]["train"]["real"]["count"] > 0
 
     with pytest.raises(CommonRoadError, match="malformed XML"):
         ds.build_real_road_set(tmp_path / "strict", sorted(folder.glob("*.xml")), stream=None, strict=True)
@@ -240,12 +244,13 @@ def test_a_naturalistic_part_builds_and_counts_easy_ones(tmp_path):
     manifest = ds.build_synthetic_set(tmp_path / "nat", {"naturalistic": (2, 1)}, seed=0, stream=None)
     stats = manifest["splits"]["train"]["naturalistic"]
     assert stats["count"] == 2 and stats["easy"] >= 0 and stats["unsolvable"] == 0
-    assert ds.load_set(tmp_path / "nat", "train").batch_size[0] == 2
+    assert cache.load_set(tmp_path / "nat", "train").batch_size[0] == 2
     assert set(ds.DEFAULT_SIZES) == {"A", "B", "cutout", "naturalistic"}
 
 
 def test_a_wes_set_holds_easy_scenarios_at_the_stated_share(tmp_path):
-    from sadrl.scenarios.datasets import build_synthetic_set, load_set
+    from sadrl.scenarios.building import build_synthetic_set
+    from sadrl.scenarios.cache import load_set
     from sadrl.scenarios.verify import maintain_outcomes
 
     manifest = build_synthetic_set(tmp_path / "wes", {"A": (4, 2)}, seed=3, easy_share=0.5, stream=None)
@@ -284,15 +289,15 @@ def test_a_lane_change_only_scenario_needs_6_5_s_before_the_maintain_collision(m
         return SimpleNamespace(solvable=torch.tensor([cases[sc.horizon]["solvable"] for sc in batch]),
                                solvable_in_lane=torch.tensor([cases[sc.horizon]["in_lane"] for sc in batch]))
 
-    monkeypatch.setattr(ds, "generate", lambda kind, gen, config: next(drafts))
-    monkeypatch.setattr(ds, "_feasible_drafts", feasible_drafts)
-    monkeypatch.setattr(ds, "maintain_outcomes", outcomes)
-    monkeypatch.setattr(ds, "search", search)
-    assert ds.MIN_REACTION == 6.5
+    monkeypatch.setattr(selection, "generate", lambda kind, gen, config: next(drafts))
+    monkeypatch.setattr(selection, "feasible_drafts", feasible_drafts)
+    monkeypatch.setattr(selection, "maintain_outcomes", outcomes)
+    monkeypatch.setattr(selection, "search", search)
+    assert selection.MIN_REACTION == 6.5
     # One batch of 10 drafts (cases in turn): 3 accepted, the others counted by reason.
-    accepted, stats = ds._select("A", 3, torch.Generator(), None, exclude_easy=True)
+    accepted, stats = selection.select_scenarios("A", 3, torch.Generator(), None, exclude_easy=True)
     assert [sc.horizon for sc in accepted] == [102, 103, 102]
     assert stats["too_little_time"] == 3 and stats["unsolvable"] == 2 and stats["generated"] == 10
     # The next 8 drafts, with a longer reaction time: 6.6 s is too little now.
-    accepted, stats = ds._select("A", 2, torch.Generator(), None, exclude_easy=True, min_reaction=6.7)
+    accepted, stats = selection.select_scenarios("A", 2, torch.Generator(), None, exclude_easy=True, min_reaction=6.7)
     assert [sc.horizon for sc in accepted] == [103, 103] and stats["too_little_time"] == 4

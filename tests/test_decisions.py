@@ -7,11 +7,11 @@ from tensordict.nn import TensorDictSequential
 from torchrl.envs.utils import step_mdp
 from torchrl.objectives.value.functional import generalized_advantage_estimate
 
-from sadrl.envs.builders import random_traffic_bank
 from sadrl.modules.baselines import RandomOption
 from sadrl.modules.decisions import decide
 from sadrl.modules.hierarchy import hierarchical_policy, make_env
 from sadrl.modules.options import NUM_OPTIONS, option_index
+from sadrl.scenarios.builders import random_traffic_bank
 from sadrl.trainers.returns import decision_transitions, smdp_gae
 
 DT = 0.1

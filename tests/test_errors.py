@@ -50,7 +50,7 @@ def test_debug_shows_the_traceback_of_user_errors(monkeypatch):
 
 
 def test_checkpoint_and_commonroad_errors_are_user_errors():
-    from sadrl.envs.commonroad import CommonRoadError
+    from sadrl.scenarios.commonroad_types import CommonRoadError
     from sadrl.trainers._common import CheckpointError
 
     assert is_user_error(CheckpointError("a.pt: no such checkpoint"))

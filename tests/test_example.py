@@ -6,11 +6,11 @@ from pathlib import Path
 import torch
 from tensordict.nn import TensorDictModule
 
-from sadrl.envs.builders import follow_lane, make_bank
 from sadrl.evaluate import evaluate
 from sadrl.modules.baselines import maintain_policy
 from sadrl.modules.hierarchy import hierarchical_policy, make_env
 from sadrl.modules.shield import ShieldConfig
+from sadrl.scenarios.builders import follow_lane, make_bank
 
 from .scenarios import stopped_car_ahead
 

@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 import torch
 
-from sadrl.envs.builders import make_bank
-from sadrl.envs.commonroad import CommonRoadError, Obstacle, read_commonroad
 from sadrl.envs.highway import HighwayEnv
 from sadrl.envs.metrics import Termination
+from sadrl.scenarios.builders import make_bank
+from sadrl.scenarios.commonroad_read import read_commonroad
+from sadrl.scenarios.commonroad_types import CommonRoadError, Obstacle
 from sadrl.scenarios.from_commonroad import resample_track, scenario_from_commonroad
 
 from .test_commonroad_read import MINIMAL, SHARED, _files, needs_shared

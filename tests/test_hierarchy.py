@@ -9,8 +9,8 @@ from torchrl.objectives.value import GAE
 
 from .conftest import devices
 from sadrl.envs import HighwayEnv
-from sadrl.envs.builders import random_traffic_bank
 from sadrl.modules.hierarchy import hierarchical_policy, make_env
+from sadrl.scenarios.builders import random_traffic_bank
 from sadrl.modules.networks import (
     ObservationFlattener, make_continuous_actor, make_option_actor, make_q_network, make_value_network,
 )

@@ -6,12 +6,12 @@ import pytest
 import torch
 from torchrl.envs.utils import check_env_specs, step_mdp
 
-from sadrl.envs.builders import random_traffic_bank
+from sadrl.envs import observation as ob
 from sadrl.envs.config import HighwayConfig, RewardConfig
 from sadrl.envs.highway import HighwayEnv
 from sadrl.envs.metrics import Termination
-from sadrl.envs import observation as ob
 from sadrl.envs.observation import EGO_FEATURES, GOAL_FEATURES, NEIGHBOR_FEATURES, NEIGHBOR_SLOTS
+from sadrl.scenarios.builders import random_traffic_bank
 
 from .conftest import devices
 from .scenarios import LANE, bank, curved_road, free_road_goal, stopped_car_ahead
@@ -233,7 +233,7 @@ def test_fixed_scenarios_are_replayed(traffic):
 
 def test_observation_on_a_hand_built_scene():
     sc = stopped_car_ahead(gap=40.0)
-    from sadrl.envs.builders import follow_lane
+    from sadrl.scenarios.builders import follow_lane
 
     sc.tracks.append(follow_lane(sc.lanes[0], 40.0, 25.0, sc.horizon + 1, sc.dt, length=5.0))  # left follower
     sc.tracks.append(follow_lane(sc.lanes[2], 300.0, 30.0, sc.horizon + 1, sc.dt))  # right lane, out of range

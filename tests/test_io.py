@@ -27,7 +27,7 @@ def mode(path):
 @pytest.mark.parametrize("mask, file_mode, folder_mode", [(0o022, 0o644, 0o755), (0o077, 0o600, 0o700),
                                                           (0o002, 0o664, 0o775)])
 def test_written_files_and_folders_follow_the_umask(tmp_path, mask, file_mode, folder_mode):
-    from sadrl.scenarios.datasets import _Staging
+    from sadrl.scenarios.building import _Staging
     from sadrl.trainers._common import load_checkpoint, save_checkpoint
 
     with umask(mask):

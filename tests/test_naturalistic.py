@@ -5,8 +5,8 @@ import math
 import pytest
 import torch
 
-from sadrl.envs.builders import make_bank
 from sadrl.envs.metrics import Termination
+from sadrl.scenarios.builders import make_bank
 from sadrl.scenarios.naturalistic import generate_naturalistic, idm_acceleration
 from sadrl.scenarios.verify import feasibility_problems, maintain_outcomes
 

@@ -5,10 +5,11 @@ import math
 import pytest
 import torch
 
-from sadrl.envs.builders import Scenario, arc_road, make_bank, straight_road
 from sadrl.envs.geometry import box_corners
 from sadrl.envs.highway import HighwayEnv
 from sadrl.envs.road import project_points
+from sadrl.scenarios.builders import arc_road, make_bank, straight_road
+from sadrl.scenarios.types import Scenario
 
 shapely = pytest.importorskip("shapely")
 from shapely.geometry import LineString, Point  # noqa: E402

@@ -7,13 +7,14 @@ import torch
 
 from .hierarchy_helpers import drive
 from .scenarios import LANE, bank, free_road_goal, lane_y
-from sadrl.envs.builders import Scenario, arc_road, straight_road
 from sadrl.envs.config import HighwayConfig
 from sadrl.envs.dynamics import VEHICLE_TYPE_2, constrain_controls
 from sadrl.envs.metrics import Termination
 from sadrl.envs.observation import EGO_FEATURES
 from sadrl.modules.options import LONGITUDINAL, NUM_OPTIONS, OPTIONS, OptionConfig, option_index
 from sadrl.modules.shield import ShieldConfig
+from sadrl.scenarios.builders import arc_road, straight_road
+from sadrl.scenarios.types import Scenario
 
 EGO = {name: i for i, name in enumerate(EGO_FEATURES)}
 OFF = ShieldConfig(enabled=False)
@@ -116,8 +117,8 @@ def test_pilot_state_is_cleared_by_partial_resets():
     sc = free_road_goal(speed=25.0, goal=(60.0, 70.0), horizon=400)  # goal 10 m ahead: ends quickly
     long_road = free_road_goal(speed=25.0, goal=(990.0, 1000.0), horizon=400)
     b = bank(sc, long_road)
-    from sadrl.modules.hierarchy import make_env, hierarchical_policy
     from sadrl.modules.baselines import ConstantOption
+    from sadrl.modules.hierarchy import make_env, hierarchical_policy
 
     env, pilot = make_env(b, batch_size=2, shield=OFF)
     env.base_env.fix_scenarios([0, 1])

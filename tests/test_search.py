@@ -2,9 +2,10 @@
 
 import math
 
-from sadrl.envs.builders import Scenario, arc_road, follow_lane, make_bank
 from sadrl.modules.options import LONGITUDINAL
+from sadrl.scenarios.builders import arc_road, follow_lane, make_bank
 from sadrl.scenarios.search import PLANS, STARTS, Plan, search
+from sadrl.scenarios.types import Scenario
 
 from .scenarios import LANE, free_road_goal, stopped_car_ahead
 

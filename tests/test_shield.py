@@ -5,14 +5,14 @@ import torch
 
 from .hierarchy_helpers import drive
 from .scenarios import bank, free_road_goal
-from sadrl.envs.builders import follow_lane, random_traffic_bank
 from sadrl.modules.baselines import RandomOption
 from sadrl.modules.hierarchy import hierarchical_policy, make_env
 from sadrl.modules.networks import make_option_actor
 from sadrl.modules.options import OPTIONS, option_index
 from sadrl.modules.shield import ShieldConfig, crossing_times, first_contact, lane_change_safe, safest_allowed
+from sadrl.scenarios.builders import follow_lane, random_traffic_bank
+from sadrl.scenarios.builders import make_bank
 from sadrl.scenarios.synthetic import generate
-from sadrl.envs.builders import make_bank
 
 
 def allowed(td):

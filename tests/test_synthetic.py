@@ -3,9 +3,10 @@
 import pytest
 import torch
 
-from sadrl.envs.builders import Track, make_bank
 from sadrl.envs.metrics import Termination
+from sadrl.scenarios.builders import make_bank
 from sadrl.scenarios.synthetic import KMH, SyntheticConfig, generate
+from sadrl.scenarios.types import Track
 from sadrl.scenarios.verify import feasibility_problems, maintain_outcomes
 
 from .scenarios import free_road_goal
@@ -100,7 +101,7 @@ def test_feasibility_names_the_problems():
 
 
 def test_an_ego_starting_inside_an_unavoidable_collision_is_flagged():
-    from sadrl.envs.builders import follow_lane
+    from sadrl.scenarios.builders import follow_lane
     from sadrl.scenarios.verify import unavoidable_at_start
 
     from .scenarios import stopped_car_ahead

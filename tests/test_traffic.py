@@ -4,12 +4,13 @@ import math
 
 import torch
 
-from sadrl.envs.builders import Scenario, Track, make_bank, straight_road
 from sadrl.envs.geometry import boxes_overlap
 from sadrl.envs.highway import HighwayEnv
 from sadrl.envs.observation import LATERAL_SCALE, SPEED_SCALE
 from sadrl.envs.road import project_points
 from sadrl.envs.traffic import COL
+from sadrl.scenarios.builders import make_bank, straight_road
+from sadrl.scenarios.types import Scenario, Track
 
 
 def brute_force_neighbors(ego_s, ego_d, ego_v, ego_lane, ego_length, rows, sensor_range):

@@ -215,7 +215,8 @@ def test_a2c_learns_a_type_a_scenario_that_maintain_fails(tmp_path):
     policy reaches it, deterministically, after 320,000 frames."""
     from sadrl.evaluate import evaluate
     from sadrl.modules.baselines import maintain_policy
-    from sadrl.scenarios.datasets import build_synthetic_set, load_set
+    from sadrl.scenarios.building import build_synthetic_set
+    from sadrl.scenarios.cache import load_set
 
     build_synthetic_set(tmp_path / "one", {"A": (1, 1)}, seed=0, stream=None)
     bank = load_set(tmp_path / "one", "train")

@@ -5,8 +5,8 @@ import math
 import pytest
 import torch
 
-from sadrl.envs.builders import Track
 from sadrl.envs.geometry import box_corners
+from sadrl.scenarios.types import Track
 from sadrl.scenarios.verify import overlap_matrix, tracks_overlap
 
 shapely = pytest.importorskip("shapely")

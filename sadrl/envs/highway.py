@@ -92,7 +92,7 @@ class HighwayEnv(EnvBase):
         see :class:`~sadrl.envs.config.HighwayConfig`).
 
     Examples:
-        >>> from sadrl.envs.builders import random_traffic_bank
+        >>> from sadrl.scenarios.builders import random_traffic_bank
         >>> env = HighwayEnv(random_traffic_bank(8), batch_size=4, seed=0)
         >>> env.rollout(5)["next", "termination"].shape
         torch.Size([4, 5])

@@ -224,7 +224,7 @@ class Pilot(TensorDictModuleBase):
 
     Examples:
         >>> from sadrl.envs import HighwayEnv
-        >>> from sadrl.envs.builders import random_traffic_bank
+        >>> from sadrl.scenarios.builders import random_traffic_bank
         >>> env = HighwayEnv(random_traffic_bank(4), batch_size=2)
         >>> pilot = Pilot.for_env(env)
         >>> td = env.reset().set("option", torch.tensor([1, 5]))

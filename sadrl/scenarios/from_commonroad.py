@@ -13,7 +13,7 @@ the ego starts (some hand-made files record the ego as an obstacle too) is left 
 warning that names it.
 
 What a conversion allocates is bounded by the limits the file was read under
-(:class:`~sadrl.envs.commonroad_limits.ReadLimits`, kept as ``sc.limits``): lanes of at most
+(:class:`~sadrl.scenarios.commonroad_limits.ReadLimits`, kept as ``sc.limits``): lanes of at most
 ``max_lane_points`` points, and tensors of at most ``max_bank_bytes`` (checked before they are
 allocated). Lanes the bank cannot hold (bounds that touch, shorter than 1 m) are refused.
 """
@@ -21,24 +21,21 @@ allocated). Lanes the bank cannot hold (bounds that touch, shorter than 1 m) are
 from __future__ import annotations
 
 import warnings
-from pathlib import Path
 
 import numpy as np
 import torch
 
-from sadrl.envs.builders import Scenario, Track, bank_nbytes
-from sadrl.envs.commonroad import CommonRoadError, CommonRoadScenario, Lanelet, Obstacle, _resample_polyline
+from sadrl.scenarios.builders import bank_nbytes
+from sadrl.scenarios.commonroad_types import CommonRoadError, CommonRoadScenario, Lanelet, Obstacle
+from sadrl.scenarios.polylines import point_in_polygon, polyline_length, project, resample_polyline
+from sadrl.scenarios.types import Scenario, Track
 
-__all__ = ["scenario_from_commonroad", "commonroad_from_scenario", "extract_ego_scenarios", "split_by_recording", "resample_track", "chain_lanes"]
-
-
-def _polyline_length(p: np.ndarray) -> float:
-    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+__all__ = ["scenario_from_commonroad", "extract_ego_scenarios", "split_by_recording", "resample_track", "chain_lanes"]
 
 
 def _centre_and_width(lanelet: Lanelet) -> tuple[np.ndarray, np.ndarray]:
     n = max(len(lanelet.left), len(lanelet.right), 2)
-    left, right = _resample_polyline(lanelet.left, n), _resample_polyline(lanelet.right, n)
+    left, right = resample_polyline(lanelet.left, n), resample_polyline(lanelet.right, n)
     return 0.5 * (left + right), np.linalg.norm(left - right, axis=1)
 
 
@@ -47,35 +44,8 @@ def _heading(p: np.ndarray, end: bool) -> float:
     return float(np.arctan2(d[1], d[0]))
 
 
-#: Entries of the (points x segments) arrays of one chunk of :func:`_project` and :func:`_point_in_polygon`.
-_CHUNK = 1 << 18
-
 #: Shortest lane [m], and narrowest [m] (shorter or narrower ones do not survive float32 in the bank).
 _MIN_LANE_LENGTH, _MIN_LANE_WIDTH = 1.0, 1e-3
-
-
-def _chunked(fn):
-    """Apply ``fn(pts, line)`` to chunks of ``pts`` so that its arrays hold at most ``_CHUNK`` entries."""
-    def run(pts: np.ndarray, line: np.ndarray):
-        step = max(1, _CHUNK // max(len(line), 1))
-        if len(pts) <= step:
-            return fn(pts, line)
-        parts = [fn(pts[i:i + step], line) for i in range(0, len(pts), step)]
-        return tuple(np.concatenate(p) for p in zip(*parts)) if isinstance(parts[0], tuple) else np.concatenate(parts)
-    return run
-
-
-def _point_in_polygon(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    """Even-odd rule; ``pts`` ``(M, 2)``, ``poly`` ``(K, 2)``."""
-    return _chunked(_point_in_polygon_chunk)(pts, poly)
-
-
-def _point_in_polygon_chunk(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    x, y = pts[:, 0:1], pts[:, 1:2]
-    x0, y0 = poly[:, 0], poly[:, 1]
-    x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
-    crosses = ((y0 > y) != (y1 > y)) & (x < (x1 - x0) * (y - y0) / np.where(y1 == y0, 1e-12, y1 - y0) + x0)
-    return crosses.sum(axis=1) % 2 == 1
 
 
 def _carriageway(lanelets: dict[int, Lanelet], start: int) -> set[int]:
@@ -148,27 +118,6 @@ def _lane_polyline(sc: CommonRoadScenario, chain: list[int], spacing: float) -> 
     return np.stack([np.interp(t, s, pts[:, 0]), np.interp(t, s, pts[:, 1])], 1), np.interp(t, s, widths)
 
 
-def _project(line: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Arc length and signed offset (left positive) of points on a polyline (numpy, exact)."""
-    return _chunked(lambda p, _: _project_chunk(line, p))(pts, line[1:])
-
-
-def _project_chunk(line: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    a, b = line[:-1], line[1:]
-    u = b - a
-    length = np.linalg.norm(u, axis=1)
-    u = u / np.maximum(length, 1e-12)[:, None]
-    r = pts[:, None, :] - a[None]
-    along = (r * u[None]).sum(-1)
-    lat = u[None, :, 0] * r[..., 1] - u[None, :, 1] * r[..., 0]
-    tc = np.clip(along, 0, length[None])
-    d2 = lat**2 + (along - tc) ** 2
-    k = d2.argmin(1)
-    s0 = np.concatenate(([0.0], np.cumsum(length)))[:-1]
-    idx = np.arange(len(pts))
-    return s0[k] + tc[idx, k], np.sign(lat[idx, k]) * np.sqrt(d2[idx, k])
-
-
 def resample_track(ob: Obstacle, dt_file: float, dt: float, t0: int, steps: int) -> Track | None:
     """States of an obstacle on the bank's time grid ``0, dt, ..., (steps - 1) dt`` after step ``t0``.
 
@@ -192,7 +141,7 @@ def resample_track(ob: Obstacle, dt_file: float, dt: float, t0: int, steps: int)
 def _ego_lanelet(sc: CommonRoadScenario, x: float, y: float) -> int:
     best, best_d = None, np.inf
     for lid, ll in sc.lanelets.items():
-        _, d = _project(_centre_and_width(ll)[0], np.array([[x, y]]))
+        _, d = project(_centre_and_width(ll)[0], np.array([[x, y]]))
         if abs(d[0]) < best_d:
             best, best_d = lid, abs(d[0])
     if best is None:
@@ -208,11 +157,11 @@ def _road(sc: CommonRoadScenario, x: float, y: float, spacing: float):
     for ch in chains:
         lanes.append(_lane_polyline(sc, ch, spacing))
         _check_bytes(sc, "its lanes", bank_nbytes(1, len(lanes), max(len(c) for c, _ in lanes), 0, 0, itemsize=8))
-    ref = int(np.argmax([_polyline_length(c) for c, _ in lanes]))
+    ref = int(np.argmax([polyline_length(c) for c, _ in lanes]))
     offsets = []
     for c, _ in lanes:
-        s, d = _project(lanes[ref][0], c)
-        inside = (s > 1e-6) & (s < _polyline_length(lanes[ref][0]) - 1e-6)
+        s, d = project(lanes[ref][0], c)
+        inside = (s > 1e-6) & (s < polyline_length(lanes[ref][0]) - 1e-6)
         offsets.append(float(np.median(d[inside] if inside.any() else d)))
     order = np.argsort(offsets)[::-1]  # left (positive offset) first
     return [lanes[i] for i in order], [chains[i] for i in order], int(np.flatnonzero(order == ref)[0])
@@ -250,7 +199,7 @@ def scenario_from_commonroad(sc: CommonRoadScenario, dt: float = 0.1, spacing: f
     """One sadrl :class:`Scenario` from a CommonRoad scenario and one of its planning problems.
 
     Args:
-        sc: what :func:`~sadrl.envs.commonroad.read_commonroad` returned.
+        sc: what :func:`~sadrl.scenarios.commonroad_read.read_commonroad` returned.
         dt: the bank's time step [s].
         spacing: centre-line point spacing [m].
         problem: index of the planning problem.
@@ -294,12 +243,12 @@ def scenario_from_commonroad(sc: CommonRoadScenario, dt: float = 0.1, spacing: f
         shapes.append(np.concatenate([ll.left, ll.right[::-1]]))
         goal_lanes |= {k for k, ch in enumerate(chains) if lid in ch}
     for poly in shapes:
-        s, _ = _project(ref_line, poly)
+        s, _ = project(ref_line, poly)
         s_lo, s_hi = min(s_lo, float(s.min())), max(s_hi, float(s.max()))
         for k, (c, w) in enumerate(lanes):
             # The lane counts if the shape covers part of its centre line or reaches into it.
-            _, d = _project(c, poly)
-            if _point_in_polygon(c, poly).any() or (np.abs(d) <= 0.5 * w.min()).any() or (d.min() < 0 < d.max()):
+            _, d = project(c, poly)
+            if point_in_polygon(c, poly).any() or (np.abs(d) <= 0.5 * w.min()).any() or (d.min() < 0 < d.max()):
                 goal_lanes.add(k)
     goal_s = (s_lo, s_hi) if shapes else None
     goal_time = None if goal.time is None else ((goal.time[0] - t0) * sc.dt, (goal.time[1] - t0) * sc.dt)
@@ -323,7 +272,7 @@ def extract_ego_scenarios(sc: CommonRoadScenario, dt: float = 0.1, spacing: floa
     recordings. The planning problem of the file, if any, is not used.
 
     Args:
-        sc: a recording read by :func:`~sadrl.envs.commonroad.read_commonroad`.
+        sc: a recording read by :func:`~sadrl.scenarios.commonroad_read.read_commonroad`.
         dt: the bank's time step [s].
         spacing: centre-line point spacing [m].
         min_duration: shortest trajectory that makes an ego [s].
@@ -348,7 +297,7 @@ def extract_ego_scenarios(sc: CommonRoadScenario, dt: float = 0.1, spacing: floa
         horizon = max(1, int(np.floor((duration + time_slack) / dt + 1e-9)))
         sizes = np.maximum(sizes, [len(lanes), max(len(c) for c, _ in lanes), len(sc.obstacles) - 1, horizon + 1])
         _check_bytes(sc, f"the bank of {len(out) + 1} egos", bank_nbytes(len(out) + 1, *sizes.tolist(), itemsize=8))
-        s_end, _ = _project(lanes[ref][0], np.array([[ob.x[-1], ob.y[-1]]]))
+        s_end, _ = project(lanes[ref][0], np.array([[ob.x[-1], ob.y[-1]]]))
         to_t = lambda a: torch.as_tensor(a, dtype=torch.float64)  # noqa: E731
         out.append(Scenario(
             lanes=[to_t(c) for c, _ in lanes], widths=[to_t(w) for _, w in lanes],
@@ -369,63 +318,3 @@ def split_by_recording(paths: list, test_share: float, seed: int = 0) -> tuple[l
     test = sorted((paths[i] for i in order[:n_test]), key=str)
     train = sorted((paths[i] for i in order[n_test:]), key=str)
     return train, test
-
-
-def _bounds(centre: np.ndarray, width: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Left and right bounds of a lane from its centre line and widths."""
-    tangent = np.gradient(centre, axis=0)
-    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
-    normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)  # to the left
-    return centre + 0.5 * width[:, None] * normal, centre - 0.5 * width[:, None] * normal
-
-
-def commonroad_from_scenario(scen: Scenario, benchmark_id: str = "ZAM_sadrl-1_1_T-1") -> "CommonRoadScenario":
-    """A sadrl :class:`Scenario` as a CommonRoad scenario (lanelets, obstacles, one planning problem).
-
-    Each lane becomes a lanelet (ids 1..L, adjacent to its neighbours in the same direction), each
-    track a dynamic obstacle (ids from 1001), the ego and goal a planning problem (id 2001) whose
-    goal position is, per goal lane, the stretch of lane within the goal's interval along the road.
-    """
-    from sadrl.envs.commonroad import CommonRoadScenario, Goal, PlanningProblem
-
-    dt = scen.dt
-    lanes = [np.asarray(lane, dtype=np.float64) for lane in scen.lanes]
-    widths = [np.broadcast_to(np.asarray(w, dtype=np.float64), (len(lane),)).copy()
-              for lane, w in zip(lanes, scen.widths)]
-    L = len(lanes)
-    lanelets = {}
-    for k, (c, w) in enumerate(zip(lanes, widths)):
-        left, right = _bounds(c, w)
-        lanelets[k + 1] = Lanelet(
-            id=k + 1, left=left, right=right,
-            adjacent_left=(k, True) if k > 0 else None, adjacent_right=(k + 2, True) if k < L - 1 else None)
-    obstacles = []
-    for n, tr in enumerate(scen.tracks):
-        steps = np.arange(tr.start, tr.start + len(tr.x))
-        obstacles.append(Obstacle(
-            id=1001 + n, type="car", role="dynamic", length=float(tr.length), width=float(tr.width), time=steps,
-            x=tr.x.double().numpy(), y=tr.y.double().numpy(), yaw=tr.yaw.double().numpy(), v=tr.v.double().numpy()))
-    goal = Goal()
-    t_lo, t_hi = scen.goal_time if scen.goal_time is not None else (0.0, scen.horizon * dt)
-    goal.time = (max(0, int(np.ceil(t_lo / dt - 1e-9))), int(np.floor(t_hi / dt + 1e-9)))
-    if scen.goal_speed is not None and all(np.isfinite(scen.goal_speed)):
-        goal.velocity = tuple(float(v) for v in scen.goal_speed)
-    if scen.goal_s is not None:
-        ref = lanes[scen.ref_lane]
-        for k in scen.goal_lanes if scen.goal_lanes is not None else range(L):
-            fine = _resample_polyline(lanes[k], max(2, int(_polyline_length(lanes[k])) + 1))  # about 1 m apart
-            w = np.interp(np.linspace(0, 1, len(fine)), np.linspace(0, 1, len(widths[k])), widths[k])
-            s, _ = _project(ref, fine)
-            lo, hi = max(scen.goal_s[0], s[0]), min(scen.goal_s[1], s[-1])
-            if hi <= lo:
-                continue
-            # The stretch from s = lo to s = hi (ends interpolated exactly) and the points between.
-            inner = (s > lo) & (s < hi)
-            at = np.concatenate(([lo], s[inner], [hi]))
-            pts = np.stack([np.interp(at, s, fine[:, 0]), np.interp(at, s, fine[:, 1])], 1)
-            left, right = _bounds(pts, np.interp(at, s, w))
-            goal.polygons.append(np.concatenate([left, right[::-1]]))
-    x, y, yaw, v = scen.ego
-    problem = PlanningProblem(id=2001, time=0, x=float(x), y=float(y), yaw=float(yaw), v=float(v), goals=[goal])
-    return CommonRoadScenario(path=Path(f"{benchmark_id}.xml"), version="2020a", benchmark_id=benchmark_id, dt=dt,
-                              lanelets=lanelets, obstacles=obstacles, planning_problems=[problem])

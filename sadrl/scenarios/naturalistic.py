@@ -16,7 +16,8 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from sadrl.envs.builders import Scenario, Track, straight_road
+from sadrl.scenarios.builders import straight_road
+from sadrl.scenarios.types import Scenario, Track
 
 __all__ = ["TrafficConfig", "idm_acceleration", "generate_naturalistic"]
 

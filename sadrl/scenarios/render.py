@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from sadrl.envs.builders import Scenario
 from sadrl.envs.geometry import box_corners
-from sadrl.scenarios.from_commonroad import _bounds, _project
+from sadrl.scenarios.polylines import lane_bounds, project
+from sadrl.scenarios.types import Scenario
 
 __all__ = ["render_scenario"]
 
@@ -43,14 +43,14 @@ def render_scenario(sc: Scenario, path: str | os.PathLike, title: str | None = N
     for k, lane in enumerate(sc.lanes):
         c = np.asarray(lane, dtype=np.float64)
         w = np.broadcast_to(np.asarray(sc.widths[k], dtype=np.float64), (len(c),))
-        left, right = _bounds(c, w)
+        left, right = lane_bounds(c, w)
         ax.add_patch(Polygon(np.concatenate([left, right[::-1]]), closed=True, fc="0.9", ec="0.5", lw=0.6))
         ax.plot(c[:, 0], c[:, 1], ls=(0, (4, 6)), c="0.7", lw=0.6)
         if sc.goal_s is not None and (sc.goal_lanes is None or k in sc.goal_lanes):
-            s, _ = _project(ref, c)
+            s, _ = project(ref, c)
             keep = (s >= sc.goal_s[0]) & (s <= sc.goal_s[1])
             if keep.sum() >= 2:
-                gl, gr = _bounds(c[keep], w[keep])
+                gl, gr = lane_bounds(c[keep], w[keep])
                 ax.add_patch(Polygon(np.concatenate([gl, gr[::-1]]), closed=True, fc="tab:green", alpha=0.35, lw=0))
     steps_per_s = max(1, int(round(1.0 / sc.dt)))
     for tr in sc.tracks:
@@ -67,7 +67,7 @@ def render_scenario(sc: Scenario, path: str | os.PathLike, title: str | None = N
     pts = np.concatenate([np.asarray(lane, dtype=np.float64) for lane in sc.lanes])
     xs = [x - 40.0, x + 40.0]
     if sc.goal_s is not None and np.isfinite(sc.goal_s[1]):
-        s_all, _ = _project(ref, ref)
+        s_all, _ = project(ref, ref)
         xs += [float(np.interp(sc.goal_s[1], s_all, ref[:, 0])) + 40.0, float(np.interp(sc.goal_s[0], s_all, ref[:, 0]))]
     ax.set_xlim(max(min(xs), pts[:, 0].min() - 5), min(max(xs), pts[:, 0].max() + 5))
     half = 0.5 * max(float(np.max(np.asarray(w, dtype=np.float64))) for w in sc.widths)

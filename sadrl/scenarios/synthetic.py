@@ -2,7 +2,7 @@
 
 Each generator draws its parameters from the documented ranges of :class:`SyntheticConfig`
 (straight roads of 2 to 4 lanes, ego 60 to 130 km/h) and returns a
-:class:`~sadrl.envs.builders.Scenario`:
+:class:`~sadrl.scenarios.types.Scenario`:
 
 - **A** (lead brakes): a lead vehicle in the ego lane at a time headway of 1.0 to 2.5 s brakes
   at 2 to 9.8 m/s^2, to a standstill or to a lower speed.
@@ -30,7 +30,8 @@ from typing import Literal
 
 import torch
 
-from sadrl.envs.builders import Scenario, Track, straight_road
+from sadrl.scenarios.builders import straight_road
+from sadrl.scenarios.types import Scenario, Track
 from sadrl.scenarios.verify import overlap_matrix
 
 __all__ = ["SyntheticConfig", "MILD", "generate", "TYPES"]

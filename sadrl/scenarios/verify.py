@@ -1,6 +1,6 @@
 """Checks of scenarios: physically possible traffic, no overlaps among other vehicles, the maintain baseline.
 
-Pure functions of :class:`~sadrl.envs.builders.Scenario` / :class:`~sadrl.envs.bank.ScenarioBank`.
+Pure functions of :class:`~sadrl.scenarios.types.Scenario` / :class:`~sadrl.envs.bank.ScenarioBank`.
 """
 
 from __future__ import annotations
@@ -11,13 +11,13 @@ from dataclasses import dataclass
 import torch
 
 from sadrl.envs.bank import ScenarioBank
-from sadrl.envs.builders import Scenario, Track
 from sadrl.envs.geometry import boxes_overlap
 from sadrl.envs.metrics import Termination
 from sadrl.evaluate import evaluate
 from sadrl.modules.baselines import maintain_policy
 from sadrl.modules.hierarchy import make_env
 from sadrl.modules.shield import ShieldConfig, option_mask
+from sadrl.scenarios.types import Scenario, Track
 
 __all__ = ["unavoidable_at_start", "Bounds", "tracks_overlap", "overlap_matrix", "feasibility_problems", "maintain_outcomes"]
 

@@ -110,11 +110,12 @@ def scenario_banks(cfg: DictConfig) -> tuple[ScenarioBank, ScenarioBank]:
 
     ``kinds`` (a list) keeps those scenario types of the set, ``count`` the first scenarios of each split.
     """
-    from sadrl.scenarios.datasets import ensure_default_set, load_set
+    from sadrl.scenarios.building import ensure_default_set
+    from sadrl.scenarios.cache import load_set
 
     source = str(cfg.source)
     if source == "random":
-        from sadrl.envs.builders import random_traffic_bank
+        from sadrl.scenarios.builders import random_traffic_bank
 
         return random_traffic_bank(32, seed=1), random_traffic_bank(8, seed=2)
     folder = ensure_default_set() if source == "default" else Path(source)

@@ -1,9 +1,21 @@
-"""Gymnasium views of the simulator: one sub-env as a ``gymnasium.Env``, the batch as a ``VectorEnv``.
+"""Gymnasium views: of the simulator (one sub-env, the whole batch) and of the hierarchical env.
 
-``gymnasium.make("sadrl/Highway-v0")`` gives the single-env view (what Stable-Baselines3
-wraps); :class:`HighwayVectorEnv` steps the whole batch at once and resets finished
-sub-envs in the same step (``AutoresetMode.SAME_STEP``: the returned observation is the new
-episode's first, the last one is in ``info["final_obs"]``).
+Importing this module registers both ids. ``gymnasium.make("sadrl/Highway-v0")`` gives
+:class:`HighwayGymEnv`, one sub-env of the simulator with continuous controls (what
+Stable-Baselines3 wraps); :class:`HighwayVectorEnv` steps the whole batch at once and resets
+finished sub-envs in the same step (``AutoresetMode.SAME_STEP``: the returned observation is
+the new episode's first, the last one is in ``info["final_obs"]``).
+
+``gymnasium.make("sadrl/HighwayOptions-v0")`` gives :class:`HighwayOptionsGymEnv`, one sub-env
+of the hierarchical environment whose action is an option index (``Discrete(12)``); the pilot
+and the shield run inside. One ``step`` is one decision: the option runs, at the simulator's
+0.1 s, until the decision rule (:mod:`sadrl.modules.decisions`) calls for the next decision or
+the episode ends; the reward is the sum over those steps and ``info["steps"]`` their number.
+``options=OptionConfig(decision_period=0.1)`` steps 0.1 s at a time. The shield's mask is in
+the observation (``"action_mask"``, ``MultiBinary(12)``), in ``info["action_mask"]`` and from
+:meth:`HighwayOptionsGymEnv.action_masks` (the method sb3-contrib's ``MaskablePPO`` calls).
+
+``gymnasium.make("sadrl.gym_views:sadrl/Highway-v0")`` imports this module first.
 """
 
 from __future__ import annotations
@@ -20,10 +32,17 @@ from sadrl.envs.bank import ScenarioBank
 from sadrl.envs.config import HighwayConfig
 from sadrl.envs.highway import HighwayEnv
 from sadrl.envs.metrics import Termination
+from sadrl.modules.decisions import DecisionRule
+from sadrl.modules.hierarchy import make_env
+from sadrl.modules.options import NUM_OPTIONS, OptionConfig
+from sadrl.modules.shield import ShieldConfig
+from sadrl.scenarios.builders import random_traffic_bank
 
-__all__ = ["HighwayGymEnv", "HighwayVectorEnv", "GYM_ID", "observation_space"]
+__all__ = ["HighwayGymEnv", "HighwayVectorEnv", "HighwayOptionsGymEnv", "GYM_ID", "OPTIONS_GYM_ID",
+           "observation_space", "register"]
 
 GYM_ID = "sadrl/Highway-v0"
+OPTIONS_GYM_ID = "sadrl/HighwayOptions-v0"
 _OBS_KEYS = ("ego", "neighbors", "goal")
 
 
@@ -43,8 +62,6 @@ def _action_space(env: HighwayEnv, normalized: bool) -> spaces.Box:
 
 
 def _default_bank() -> ScenarioBank:
-    from sadrl.envs.builders import random_traffic_bank
-
     return random_traffic_bank(32, seed=0)
 
 
@@ -159,9 +176,86 @@ class HighwayVectorEnv(_TorchBacked, VectorEnv):
                 nxt["truncated"][:, 0].cpu().numpy(), infos)
 
 
-def _register() -> None:
-    if GYM_ID not in gym.registry:
-        gym.register(id=GYM_ID, entry_point="sadrl.envs.gym_view:HighwayGymEnv")
-    # The hierarchical view lives with the pilot and the shield (imported when made).
-    if "sadrl/HighwayOptions-v0" not in gym.registry:
-        gym.register(id="sadrl/HighwayOptions-v0", entry_point="sadrl.modules.gym_view:HighwayOptionsGymEnv")
+class HighwayOptionsGymEnv(gym.Env):
+    """One sub-env of the hierarchical environment behind the gymnasium API.
+
+    Args:
+        bank: scenarios (default: a small random-traffic bank).
+        config: environment settings.
+        device: torch device of the simulation.
+        seed: seed used until ``reset(seed=...)`` sets another.
+        options: what the options mean.
+        shield: the shield's thresholds (``ShieldConfig(enabled=False)``: no shield).
+
+    ``info`` holds ``"termination"`` (the reason's name), ``"action_mask"`` (bool, 12),
+    ``"shield_intervened"`` (at any of the steps), ``"executed_option"`` (what the pilot executed
+    last) and ``"steps"`` (simulator steps the option ran).
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, bank: ScenarioBank | None = None, config: HighwayConfig | None = None,
+                 device: str | torch.device = "cpu", seed: int = 0, options: OptionConfig | None = None,
+                 shield: ShieldConfig | None = None):
+        bank = bank if bank is not None else _default_bank()
+        self.env, self.pilot = make_env(bank, 1, config, device, seed, options, shield)
+        self.rule = DecisionRule(self.pilot.options.decision_period, self.pilot.dt)
+        base = observation_space(self.env.base_env)
+        self.observation_space = spaces.Dict({**base.spaces, "action_mask": spaces.MultiBinary(NUM_OPTIONS)})
+        self.action_space = spaces.Discrete(NUM_OPTIONS)
+        self._td = None
+
+    def _obs(self, td) -> dict[str, np.ndarray]:
+        out = {k: td["observation", k][0].cpu().numpy() for k in _OBS_KEYS}
+        out["action_mask"] = td["action_mask"][0].cpu().numpy().astype(np.int8)
+        return out
+
+    def action_masks(self) -> np.ndarray:
+        """The options the shield allows now, ``(12,)`` bool."""
+        if self._td is None:
+            raise RuntimeError("HighwayOptionsGymEnv.action_masks called before reset")
+        return self._td["action_mask"][0].cpu().numpy()
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self.env.set_seed(seed)
+        self._td = self.env.reset()
+        return self._obs(self._td), {"termination": "running", "action_mask": self.action_masks()}
+
+    def step(self, action):
+        if self._td is None:
+            raise RuntimeError("HighwayOptionsGymEnv.step called before reset")
+        option = int(np.asarray(action).reshape(()))
+        if not 0 <= option < NUM_OPTIONS:
+            raise ValueError(f"HighwayOptionsGymEnv.step: option {option} outside [0, {NUM_OPTIONS})")
+        proposal = torch.tensor([option], device=self.env.device)
+        reward, steps, intervened = 0.0, 0, False
+        while True:  # the option runs until the next decision or the end of the episode
+            self._td["option"] = proposal
+            out = self.env.step(self.pilot(self.rule(self._td)))
+            nxt = out["next"]
+            reward, steps = reward + float(nxt["reward"][0, 0]), steps + 1
+            intervened = intervened or bool(nxt["shield_intervened"][0])
+            self._td = step_mdp(out, keep_other=True)
+            if bool(nxt["done"][0, 0]) or self._decides_next(proposal):
+                break
+        info = {"termination": Termination(int(nxt["termination"][0])).label, "action_mask": self.action_masks(),
+                "shield_intervened": intervened, "executed_option": int(nxt["executed_option"][0]), "steps": steps}
+        return (self._obs(nxt), reward, bool(nxt["terminated"][0, 0]), bool(nxt["truncated"][0, 0]), info)
+
+    def _decides_next(self, proposal: torch.Tensor) -> bool:
+        """Whether the decision rule would choose anew at the current state."""
+        probe = self._td.select(*(k for k in self.rule.in_keys if k in self._td.keys(True))).clone()
+        probe["option"] = proposal
+        return bool(self.rule(probe)["decision"][0])
+
+
+def register() -> None:
+    """Register ``sadrl/Highway-v0`` and ``sadrl/HighwayOptions-v0`` with gymnasium (once)."""
+    for env_id, entry in ((GYM_ID, "HighwayGymEnv"), (OPTIONS_GYM_ID, "HighwayOptionsGymEnv")):
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=f"sadrl.gym_views:{entry}")
+
+
+register()

@@ -1,8 +1,8 @@
-"""Reading CommonRoad scenario XML (formats 2020a and 2018b), safely. The only module that sees lxml.
+"""Reading CommonRoad scenario XML (formats 2020a and 2018b), safely.
 
-:func:`read_commonroad` returns a :class:`CommonRoadScenario` of plain numpy data: lanelets,
-obstacles with their states per time step, and planning problems with their goals. Odd but real
-content is handled as documented (see the notes of ``shared/scenarios/SOURCES.md``):
+:func:`read_commonroad` returns a :class:`~sadrl.scenarios.commonroad_types.CommonRoadScenario`
+of plain numpy data: lanelets, obstacles with their states per time step, and planning problems
+with their goals. Odd but real content is handled as documented (see the notes of ``shared/scenarios/SOURCES.md``):
 
 - an obstacle given only by an occupancy set (set-based ``*_S-*`` files) is skipped with a
   warning that names it (no trajectory to replay);
@@ -15,128 +15,26 @@ content is handled as documented (see the notes of ``shared/scenarios/SOURCES.md
 
 Parsing is safe: no DTD is loaded, no entity is expanded, no network is touched, no XInclude
 is processed, and a document type declaration is refused. What a file may hold is bounded by a
-:class:`~sadrl.envs.commonroad_limits.ReadLimits` (size, tags, nesting, counts, time steps and
+:class:`~sadrl.scenarios.commonroad_limits.ReadLimits` (size, tags, nesting, counts, time steps and
 their span, time step size, coordinates, speeds, angles, vehicle sizes); every number must be
-finite and within its bounds. Malformed input raises :class:`CommonRoadError` naming the file,
-the line and the element, and nothing else.
+finite and within its bounds. Malformed input raises
+:class:`~sadrl.scenarios.commonroad_types.CommonRoadError` naming the file, the line and the
+element, and nothing else.
 """
 
 from __future__ import annotations
 
 import os
 import warnings
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from lxml import etree
 
-from sadrl.envs.commonroad_limits import DEFAULT_LIMITS, ReadLimits, parse_id, parse_number
+from sadrl.scenarios.commonroad_limits import DEFAULT_LIMITS, ReadLimits, parse_id, parse_number
+from sadrl.scenarios.commonroad_types import CommonRoadError, CommonRoadScenario, Goal, Lanelet, Obstacle, PlanningProblem
 
-__all__ = [
-    "ReadLimits", "DEFAULT_LIMITS", "CommonRoadError", "Lanelet", "Obstacle", "Goal", "PlanningProblem", "CommonRoadScenario",
-    "read_commonroad", "commonroad_xml", "write_commonroad", "validate_commonroad_xml",
-]
-
-class CommonRoadError(ValueError):
-    """A CommonRoad file could not be read; the message names file, line and element."""
-
-
-@dataclass
-class Lanelet:
-    """One lanelet. Bounds are ``(P, 2)`` [m]; adjacency is ``(id, same_direction)`` or None."""
-
-    id: int
-    left: np.ndarray
-    right: np.ndarray
-    predecessors: list[int] = field(default_factory=list)
-    successors: list[int] = field(default_factory=list)
-    adjacent_left: tuple[int, bool] | None = None
-    adjacent_right: tuple[int, bool] | None = None
-
-    @property
-    def centre(self) -> np.ndarray:
-        """``(P, 2)`` centre line, the mean of the bounds (resampled to the same count)."""
-        n = max(len(self.left), len(self.right))
-        return 0.5 * (_resample_polyline(self.left, n) + _resample_polyline(self.right, n))
-
-
-@dataclass
-class Obstacle:
-    """A dynamic or static obstacle with a rectangle shape.
-
-    Attributes:
-        time: ``(K,)`` int time steps of the states (initial state first).
-        x, y, yaw, v: ``(K,)`` states [m, m, rad, m/s] (v is 0 where the file gives none).
-    """
-
-    id: int
-    type: str
-    role: str
-    length: float
-    width: float
-    time: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-    yaw: np.ndarray
-    v: np.ndarray
-
-
-@dataclass
-class Goal:
-    """One goal state; every field is optional (None: unconstrained).
-
-    Attributes:
-        time: ``(start, end)`` time steps.
-        velocity, orientation: intervals [m/s], [rad].
-        polygons: position as polygons ``(K, 2)`` (rectangles and circles are converted, a
-            circle to a 32-gon).
-        lanelets: position as lanelet ids.
-    """
-
-    time: tuple[int, int] | None = None
-    velocity: tuple[float, float] | None = None
-    orientation: tuple[float, float] | None = None
-    polygons: list[np.ndarray] = field(default_factory=list)
-    lanelets: list[int] = field(default_factory=list)
-
-
-@dataclass
-class PlanningProblem:
-    """The ego's initial state ``(time, x, y, yaw, v)`` and its goals (possibly none)."""
-
-    id: int
-    time: int
-    x: float
-    y: float
-    yaw: float
-    v: float
-    goals: list[Goal] = field(default_factory=list)
-
-
-@dataclass
-class CommonRoadScenario:
-    """What :func:`read_commonroad` found in one file."""
-
-    path: Path
-    version: str
-    benchmark_id: str
-    dt: float
-    lanelets: dict[int, Lanelet]
-    obstacles: list[Obstacle]
-    planning_problems: list[PlanningProblem]
-    skipped: list[str] = field(default_factory=list)  # warnings issued while reading
-    limits: ReadLimits = DEFAULT_LIMITS  # those it was read under, for the conversion to a bank
-
-
-def _resample_polyline(points: np.ndarray, n: int) -> np.ndarray:
-    """``n`` points evenly spaced in arc length along a polyline."""
-    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    s = np.concatenate(([0.0], np.cumsum(seg)))
-    if s[-1] <= 0:
-        return np.repeat(points[:1], n, axis=0)
-    t = np.linspace(0.0, s[-1], n)
-    return np.stack([np.interp(t, s, points[:, 0]), np.interp(t, s, points[:, 1])], axis=1)
+__all__ = ["read_commonroad"]
 
 
 _PLAIN_POINTS = etree.XPath("count(point) = count(point[count(x) = 1 and count(y) = 1])")
@@ -469,145 +367,3 @@ def read_commonroad(path: str | os.PathLike, limits: ReadLimits = DEFAULT_LIMITS
         path=path, version=version, benchmark_id=root.get("benchmarkID", path.stem), dt=dt, lanelets=lanelets,
         obstacles=obstacles, planning_problems=problems, skipped=skipped, limits=limits,
     )
-
-
-# ---------------------------------------------------------------------------------- writing
-_DYNAMIC_TYPES = {"unknown", "car", "truck", "bus", "motorcycle", "bicycle", "pedestrian", "priorityVehicle",
-                  "train", "taxi"}
-_STATIC_TYPES = {"unknown", "parkedVehicle", "constructionZone", "roadBoundary"}
-
-
-def _num(x: float) -> str:
-    """Shortest text that reads back as the same float, without an exponent (xs:decimal)."""
-    text = repr(float(x))  # shortest round-trip digits; numpy is only needed for exponent forms
-    if "e" in text or "n" in text:
-        return np.format_float_positional(float(x), unique=True, trim="-")
-    return text[:-2] if text.endswith(".0") else text
-
-
-def _sub(parent, tag: str, text: str | None = None, **attrib):
-    el = etree.SubElement(parent, tag, {k: str(v) for k, v in attrib.items()})
-    if text is not None:
-        el.text = text
-    return el
-
-
-def _point_el(parent, x, y, tag="point"):
-    p = _sub(parent, tag)
-    _sub(p, "x", _num(x))
-    _sub(p, "y", _num(y))
-    return p
-
-
-def _exact(parent, tag, value, integer=False):
-    _sub(_sub(parent, tag), "exact", str(int(value)) if integer else _num(value))
-
-
-def _interval(parent, tag, lo, hi, integer=False):
-    el = _sub(parent, tag)
-    fmt = (lambda v: str(int(v))) if integer else _num
-    _sub(el, "intervalStart", fmt(lo))
-    _sub(el, "intervalEnd", fmt(hi))
-
-
-_STATE = ("<{tag}><position><point><x>{x}</x><y>{y}</y></point></position><orientation><exact>{yaw}</exact>"
-          "</orientation><time><exact>{t}</exact></time><velocity><exact>{v}</exact></velocity></{tag}>")
-
-
-def _states_xml(tag: str, t, x, y, yaw, v) -> str:
-    """States as XML text (one string, parsed once: building them element by element is slow)."""
-    return "".join(_STATE.format(tag=tag, t=int(tk), x=_num(xk), y=_num(yk), yaw=_num(ak), v=_num(vk))
-                   for tk, xk, yk, ak, vk in zip(t, x, y, yaw, v))
-
-
-def _state_el(parent, tag, t, x, y, yaw, v):
-    st = etree.fromstring(_states_xml(tag, [t], [x], [y], [yaw], [v]))
-    parent.append(st)
-    return st
-
-
-def commonroad_xml(sc: CommonRoadScenario, author: str = "sadrl", affiliation: str = "sadrl",
-                   source: str = "sadrl", date: str = "2026-01-01") -> bytes:
-    """The scenario as CommonRoad 2020a XML (what :func:`read_commonroad` reads back unchanged).
-
-    Everything the reader keeps is written; what it does not read (accelerations, line
-    markings, traffic signs, the location) is not. The 2020a schema asks for an initial time
-    of 0 for every obstacle: recordings with late-entering vehicles keep their real initial
-    time, as the recordings themselves do, so such files do not validate against the schema.
-    """
-    root = etree.Element("commonRoad", {
-        "commonRoadVersion": "2020a", "benchmarkID": sc.benchmark_id, "date": date, "author": author,
-        "affiliation": affiliation, "source": source, "timeStepSize": _num(sc.dt),
-    })
-    loc = _sub(root, "location")
-    _sub(loc, "geoNameId", "-999")
-    _sub(loc, "gpsLatitude", "999")
-    _sub(loc, "gpsLongitude", "999")
-    tags = _sub(root, "scenarioTags")
-    _sub(tags, "interstate")
-    for ll in sc.lanelets.values():
-        el = _sub(root, "lanelet", id=ll.id)
-        for tag, pts in (("leftBound", ll.left), ("rightBound", ll.right)):
-            b = _sub(el, tag)
-            for x, y in pts:
-                _point_el(b, x, y)
-        for p in ll.predecessors:
-            _sub(el, "predecessor", ref=p)
-        for s in ll.successors:
-            _sub(el, "successor", ref=s)
-        for tag, adj in (("adjacentLeft", ll.adjacent_left), ("adjacentRight", ll.adjacent_right)):
-            if adj is not None:
-                _sub(el, tag, ref=adj[0], drivingDir="same" if adj[1] else "opposite")
-        _sub(el, "laneletType", "interstate")
-    for role in ("static", "dynamic"):
-        for ob in (o for o in sc.obstacles if o.role == role):
-            el = _sub(root, f"{role}Obstacle", id=ob.id)
-            types = _STATIC_TYPES if role == "static" else _DYNAMIC_TYPES
-            _sub(el, "type", ob.type if ob.type in types else "unknown")
-            rect = _sub(_sub(el, "shape"), "rectangle")
-            _sub(rect, "length", _num(ob.length))
-            _sub(rect, "width", _num(ob.width))
-            _state_el(el, "initialState", ob.time[0], ob.x[0], ob.y[0], ob.yaw[0], ob.v[0])
-            if role == "dynamic" and len(ob.time) > 1:
-                states = (a[1:].tolist() for a in (ob.time, ob.x, ob.y, ob.yaw, ob.v))
-                el.append(etree.fromstring(f"<trajectory>{_states_xml('state', *states)}</trajectory>"))
-    for pp in sc.planning_problems:
-        el = _sub(root, "planningProblem", id=pp.id)
-        st = _sub(el, "initialState")
-        _point_el(_sub(st, "position"), pp.x, pp.y)
-        _exact(st, "velocity", pp.v)
-        _exact(st, "orientation", pp.yaw)
-        _exact(st, "yawRate", 0.0)
-        _exact(st, "slipAngle", 0.0)
-        _exact(st, "time", pp.time, integer=True)
-        for goal in pp.goals:
-            g = _sub(el, "goalState")
-            if goal.time is not None:
-                _interval(g, "time", *goal.time, integer=True)
-            if goal.polygons or goal.lanelets:
-                pos = _sub(g, "position")
-                for poly in goal.polygons:
-                    shape = _sub(pos, "polygon")
-                    for x, y in poly:
-                        _point_el(shape, x, y)
-                for lid in goal.lanelets:
-                    _sub(pos, "lanelet", ref=lid)
-            if goal.orientation is not None:
-                _interval(g, "orientation", *goal.orientation)
-            if goal.velocity is not None:
-                _interval(g, "velocity", *goal.velocity)
-    return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
-
-
-def write_commonroad(sc: CommonRoadScenario, path: str | os.PathLike, **attrs) -> Path:
-    """Write :func:`commonroad_xml` to ``path`` atomically (a temporary file, then a rename)."""
-    from sadrl.io import atomic_write_bytes
-
-    return atomic_write_bytes(path, commonroad_xml(sc, **attrs))
-
-
-def validate_commonroad_xml(data: bytes, xsd: str | os.PathLike) -> list[str]:
-    """Errors of ``data`` against a CommonRoad XSD (empty when it validates)."""
-    schema = etree.XMLSchema(etree.parse(str(xsd), etree.XMLParser(no_network=True, resolve_entities=False)))
-    doc = etree.fromstring(data, etree.XMLParser(no_network=True, resolve_entities=False, load_dtd=False))
-    return [] if schema.validate(doc) else [f"line {e.line}: {e.message}" for e in schema.error_log]

@@ -1,4 +1,4 @@
-"""The gymnasium views: env checker, registration, vector autoreset."""
+"""The gymnasium views: env checker, registration, vector autoreset, the hierarchical view."""
 
 import gymnasium as gym
 import numpy as np
@@ -6,8 +6,8 @@ import pytest
 import torch
 from gymnasium.utils.env_checker import check_env
 
-from sadrl.envs import GYM_ID, HighwayGymEnv, HighwayVectorEnv
-from sadrl.envs.builders import random_traffic_bank
+from sadrl.gym_views import GYM_ID, OPTIONS_GYM_ID, HighwayGymEnv, HighwayOptionsGymEnv, HighwayVectorEnv
+from sadrl.scenarios.builders import random_traffic_bank
 
 from .scenarios import bank, free_road_goal
 
@@ -27,6 +27,12 @@ def test_registered_id_makes_the_env():
     assert env.observation_space.contains(obs) and info["termination"] == "running"
     obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
     assert env.observation_space.contains(obs)
+
+
+def test_a_module_qualified_id_imports_the_views_first():
+    for env_id in (GYM_ID, OPTIONS_GYM_ID):
+        env = gym.make(f"sadrl.gym_views:{env_id}")
+        assert env.spec.id == env_id and env.observation_space.contains(env.reset(seed=0)[0])
 
 
 def test_single_env_episode_ends_with_reason():
@@ -71,8 +77,6 @@ def test_vector_env_steps_and_autoresets_same_step(traffic):
 
 
 def test_hierarchical_view_passes_the_checker_and_publishes_the_mask(traffic):
-    from sadrl.modules.gym_view import OPTIONS_GYM_ID, HighwayOptionsGymEnv
-
     check_env(HighwayOptionsGymEnv(traffic), skip_render_check=True)
     env = gym.make(OPTIONS_GYM_ID)
     obs, info = env.reset(seed=0)
@@ -111,7 +115,6 @@ def test_hierarchical_view_passes_the_checker_and_publishes_the_mask(traffic):
 
 
 def test_a_hierarchical_gym_step_is_one_decision():
-    from sadrl.modules.gym_view import HighwayOptionsGymEnv
     from sadrl.modules.options import OptionConfig, option_index
 
     free = bank(free_road_goal(speed=20.0, goal=(800.0, 900.0), horizon=200))

@@ -4,7 +4,7 @@
 duplicated (or many times repeated) element, a non-finite, huge or malformed number in a text
 or an attribute, invalid UTF-8, deep nesting, or a hostile document type declaration (entity
 expansion, external entities, an external DTD, XInclude). :func:`check` reads a file, converts
-it into a bank as the datasets do and validates it, and says how that ended: ``CommonRoadError``,
+it into a bank as the set builds do and validates it, and says how that ended: ``CommonRoadError``,
 ``loaded``, ``nothing to convert`` (read, but no goal and no vehicle long enough to be an ego),
 or ``other`` (any other exception, a numpy warning, a bank above the stated bound, or the
 content of a file that an entity or XInclude pointed at showing up in what was read).
@@ -24,8 +24,9 @@ from pathlib import Path
 
 from lxml import etree
 
-from sadrl.envs.commonroad import CommonRoadError, read_commonroad
-from sadrl.envs.commonroad_limits import DEFAULT_LIMITS, ReadLimits
+from sadrl.scenarios.commonroad_limits import DEFAULT_LIMITS, ReadLimits
+from sadrl.scenarios.commonroad_read import read_commonroad
+from sadrl.scenarios.commonroad_types import CommonRoadError
 
 __all__ = ["HOSTILE_NUMBERS", "KINDS", "MARKER", "Outcome", "hostile_doctypes", "xinclude", "mutate", "check", "fuzz"]
 
@@ -136,8 +137,8 @@ class Outcome:
 
 
 def check(path: Path, limits: ReadLimits = DEFAULT_LIMITS) -> Outcome:
-    """Read ``path``, convert it into a bank as the datasets do, validate it; say how that ended."""
-    from sadrl.envs.builders import make_bank
+    """Read ``path``, convert it into a bank as the set builds do, validate it; say how that ended."""
+    from sadrl.scenarios.builders import make_bank
     from sadrl.scenarios.from_commonroad import extract_ego_scenarios, scenario_from_commonroad
 
     t0 = time.perf_counter()

@@ -1,71 +1,24 @@
-"""Small scenario builders: straight and curved roads, lane-following vehicles, padding into a bank.
+"""Scenarios into a bank, and small builders: straight and curved roads, lane-following vehicles.
 
-These make hand-built scenarios for tests, examples and benchmarks. The synthetic critical
-generators and the CommonRoad reader build on :func:`make_bank` too.
+:func:`make_bank` pads :class:`~sadrl.scenarios.types.Scenario` objects into the simulator's
+:class:`~sadrl.envs.bank.ScenarioBank`; every scenario source (the synthetic and naturalistic
+generators, the CommonRoad conversion) goes through it. The builders make hand-built scenarios
+for tests, examples and benchmarks.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import torch
 from torch import Tensor
 
 from sadrl.envs.bank import ScenarioBank
+from sadrl.scenarios.types import Scenario, Track
 
-__all__ = ["Track", "Scenario", "straight_road", "arc_road", "follow_lane", "make_bank", "bank_nbytes",
-           "random_traffic_bank"]
+__all__ = ["straight_road", "arc_road", "follow_lane", "make_bank", "bank_nbytes", "random_traffic_bank"]
 
 INF = float("inf")
-
-
-@dataclass
-class Track:
-    """One other vehicle: its states from step ``start`` on.
-
-    Attributes:
-        x, y, yaw, v: ``(K,)`` states at steps ``start .. start + K - 1`` [m, m, rad, m/s].
-        length, width: size [m].
-        start: first step at which the vehicle is present.
-    """
-
-    x: Tensor
-    y: Tensor
-    yaw: Tensor
-    v: Tensor
-    length: float = 4.5
-    width: float = 1.8
-    start: int = 0
-
-
-@dataclass
-class Scenario:
-    """One scenario before padding (see :class:`~sadrl.envs.bank.ScenarioBank` for meanings).
-
-    Attributes:
-        lanes: centre lines ``(P_l, 2)``, left to right.
-        widths: lane widths, one float or ``(P_l,)`` per lane.
-        ego: initial ``(x, y, yaw, v)`` of the ego's centre.
-        horizon: steps an episode may last.
-        dt: time step [s].
-        tracks: other vehicles.
-        goal_s, goal_time, goal_speed: intervals (``None`` for unbounded).
-        goal_lanes: lane indices that count for the goal (``None`` for all).
-        ref_lane: lane along which ``s`` is measured.
-    """
-
-    lanes: list[Tensor]
-    widths: list
-    ego: tuple[float, float, float, float]
-    horizon: int
-    dt: float = 0.1
-    tracks: list[Track] = field(default_factory=list)
-    goal_s: tuple[float, float] | None = None
-    goal_time: tuple[float, float] | None = None
-    goal_speed: tuple[float, float] | None = None
-    goal_lanes: list[int] | None = None
-    ref_lane: int = 0
 
 
 def straight_road(num_lanes: int, lane_width: float = 3.5, length: float = 1000.0, spacing: float = 5.0):

@@ -1,7 +1,7 @@
 """Bounds on what the CommonRoad reader accepts, and the number parsing that enforces them.
 
 :class:`ReadLimits` holds every bound, with defaults far above every shared recording (the
-largest of each is given per field). :func:`~sadrl.envs.commonroad.read_commonroad` takes one
+largest of each is given per field). :func:`~sadrl.scenarios.commonroad_read.read_commonroad` takes one
 (``limits=``) and keeps it on the scenario it returns, so that the conversion to a bank
 (:mod:`sadrl.scenarios.from_commonroad`) applies the same limits to what it allocates.
 
@@ -29,7 +29,7 @@ MAX_ID = 2**63 - 1
 
 @dataclass(frozen=True)
 class ReadLimits:
-    """Bounds on one CommonRoad file; anything beyond raises :class:`~sadrl.envs.commonroad.CommonRoadError`.
+    """Bounds on one CommonRoad file; anything beyond raises :class:`~sadrl.scenarios.commonroad_types.CommonRoadError`.
 
     The largest value among the shared recordings (``shared/scenarios/commonroad`` and
     ``commonroad-synthetic``) is given in brackets.

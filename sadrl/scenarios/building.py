@@ -1,0 +1,363 @@
+"""Building scenario sets: synthetic ones (in parallel) and real-road ones from recordings; the default set.
+
+Layout of a set folder::
+
+    NAME/
+      manifest.json            counts, seeds, parameter ranges, verification figures
+      train/A/A_00000.xml ...  one CommonRoad 2020a file per scenario
+      test/A/...
+      train/.bank-<kinds>.pt   cache of the padded bank (:mod:`sadrl.scenarios.cache`)
+
+A build writes into a temporary folder beside the target and renames it at the end, so an
+interrupted build leaves no half set that looks whole. Which drafts a synthetic set keeps is
+:mod:`sadrl.scenarios.selection`; loading a split is :func:`sadrl.scenarios.cache.load_set`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing
+import os
+import pickle
+import shutil
+import warnings
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from pathlib import Path
+from queue import Empty
+
+import torch
+
+from sadrl.envs.metrics import Termination
+from sadrl.errors import user_error_message
+from sadrl.io import STDERR, atomic_write_json, make_temp_dir, progress_bar
+from sadrl.scenarios.builders import make_bank
+from sadrl.scenarios.cache import write_cache
+from sadrl.scenarios.commonroad_limits import DEFAULT_LIMITS, ReadLimits
+from sadrl.scenarios.commonroad_read import read_commonroad
+from sadrl.scenarios.commonroad_types import CommonRoadError
+from sadrl.scenarios.commonroad_write import commonroad_xml
+from sadrl.scenarios.from_commonroad import extract_ego_scenarios, scenario_from_commonroad, split_by_recording
+from sadrl.scenarios.search import PLANS
+from sadrl.scenarios.selection import MIN_REACTION, select_easy, select_scenarios
+from sadrl.scenarios.synthetic import TYPES, SyntheticConfig
+from sadrl.scenarios.to_commonroad import commonroad_from_scenario
+from sadrl.scenarios.types import Scenario
+from sadrl.scenarios.verify import feasibility_problems, maintain_outcomes
+
+__all__ = ["KINDS", "PAPER_SIZES", "DEFAULT_SIZES", "build_synthetic_set", "build_real_road_set", "default_set_dir",
+           "ensure_default_set"]
+
+#: Kinds a synthetic build knows: the critical types and simulated naturalistic traffic.
+KINDS = TYPES + ("naturalistic",)
+#: Train / test scenarios per synthetic type in the paper.
+PAPER_SIZES = {kind: (1000, 200) for kind in TYPES}
+#: The embedded default set: critical types and a naturalistic part, small enough to build in minutes.
+DEFAULT_SIZES = {**{kind: (30, 10) for kind in TYPES}, "naturalistic": (30, 10)}
+SPLITS = ("train", "test")
+_PROGRESS = None  # in a worker process: the queue its progress goes to
+
+
+def _empty_folder(path: Path) -> bool:
+    return path.is_dir() and next(path.iterdir(), None) is None
+
+
+class _Staging:
+    """A temporary folder beside ``target`` that becomes ``target`` on success (``target`` may be an empty folder)."""
+
+    def __init__(self, target: Path, overwrite: bool):
+        self.target = Path(target)
+        if self.target.exists() and not overwrite and not _empty_folder(self.target):
+            raise FileExistsError(f"{self.target}: exists (pass overwrite=True, or --overwrite, to replace it)")
+        self.target.parent.mkdir(parents=True, exist_ok=True)
+        self.path = make_temp_dir(self.target.parent, f".{self.target.name}.partial-")  # umask's mode, not 0700
+
+    def commit(self) -> Path:
+        old = None
+        if self.target.exists():
+            old = self.target.with_name(f".{self.target.name}.old-{os.getpid()}")
+            os.replace(self.target, old)
+        os.replace(self.path, self.target)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+        return self.target
+
+    def abort(self) -> None:
+        shutil.rmtree(self.path, ignore_errors=True)
+
+    def __enter__(self) -> Path:
+        return self.path
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.commit()
+        else:
+            self.abort()
+
+
+def _write_scenarios(folder: Path, prefix: str, scenarios: list[Scenario]) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    for i, sc in enumerate(scenarios):
+        name = f"{prefix}_{i:05d}"
+        (folder / f"{name}.xml").write_bytes(commonroad_xml(commonroad_from_scenario(sc, benchmark_id=name),
+                                                            source="sadrl synthetic scenarios"))
+
+
+@dataclasses.dataclass(frozen=True)
+class _Part:
+    """One split and kind of a synthetic build: what to draw, and where to write it."""
+
+    folder: str
+    split: str
+    kind: str
+    n_critical: int
+    n_easy: int
+    seed: int
+    easy_seed: int
+    config: SyntheticConfig
+    exclude_easy: bool
+    read_back: bool
+
+
+def _build_part(part: _Part, report=None) -> tuple[dict, bytes]:
+    """Select and write one part; returns its manifest entry and, with ``read_back``, the pickled
+    scenarios as :func:`~sadrl.scenarios.cache.load_set` reads them from the files written (for
+    the bank cache).
+
+    Pickled here with the plain pickler: a worker's result travels through multiprocessing's,
+    for which torch shares every tensor through a file descriptor of its own.
+    """
+    report = report or (lambda k: None)
+    scenarios, stats = select_scenarios(part.kind, part.n_critical, torch.Generator().manual_seed(part.seed),
+                                        part.config, part.exclude_easy, report)
+    if part.n_easy:
+        easy, easy_stats = select_easy(part.kind, part.n_easy, torch.Generator().manual_seed(part.easy_seed),
+                                       lambda k: report(len(scenarios) + k))
+        scenarios = scenarios + easy
+        stats["easy_included"], stats["easy_drafts"] = part.n_easy, easy_stats
+    folder = Path(part.folder)
+    _write_scenarios(folder, part.kind, scenarios)
+    back = b""
+    if part.read_back:
+        back = pickle.dumps([scenario_from_commonroad(read_commonroad(f)) for f in sorted(folder.glob("*.xml"))])
+    return {"count": len(scenarios), **stats}, back
+
+
+def _start_worker(queue) -> None:
+    global _PROGRESS
+    torch.set_num_threads(1)  # one process per core
+    _PROGRESS = queue
+
+
+def _build_in_worker(i: int, part: _Part) -> tuple[dict, bytes]:
+    """:func:`_build_part` in a worker process, its progress as ``(i, passed)`` on the queue."""
+    return _build_part(part, lambda k: _PROGRESS.put((i, k)))
+
+
+def _result(future, part: _Part) -> tuple[dict, bytes]:
+    try:
+        return future.result()
+    except Exception as e:
+        raise RuntimeError(f"building {part.split}/{part.kind} failed in a worker: {type(e).__name__}: {e}") from e
+
+
+def _run_parts(parts: list[_Part], workers: int, stream) -> list[tuple[dict, bytes]]:
+    """Build the parts, in ``workers`` worker processes when above 1, with one progress bar.
+
+    Workers are fresh interpreters (``spawn``), as a build run from a thread-using program
+    (torch's) must not fork it. A part that fails stops the build: parts not started are
+    cancelled, the error names the part.
+    """
+    sizes = [p.n_critical + p.n_easy for p in parts]
+    done = [0] * len(parts)
+    with progress_bar(sum(sizes), "building", stream, unit="scenario") as bar:
+        def report(i: int, k: int) -> None:
+            if k > done[i]:
+                bar.update(k - done[i])
+                done[i] = k
+
+        if workers <= 1:
+            return [_build_part(p, lambda k, i=i: report(i, k)) for i, p in enumerate(parts)]
+        ctx = multiprocessing.get_context("spawn")
+        queue = ctx.Queue()
+
+        def drain() -> None:
+            while True:
+                try:
+                    report(*queue.get_nowait())
+                except Empty:
+                    return
+
+        results: list = [None] * len(parts)
+        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_start_worker, initargs=(queue,)) as pool:
+            # Largest parts first, so that the last to finish are short.
+            order = sorted(range(len(parts)), key=lambda i: -sizes[i])
+            futures = {pool.submit(_build_in_worker, i, parts[i]): i for i in order}
+            pending = set(futures)
+            try:
+                while pending:
+                    finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                    drain()
+                    for future in finished:
+                        results[futures[future]] = _result(future, parts[futures[future]])
+            except BaseException:
+                pool.shutdown(cancel_futures=True)  # waits for the running parts only
+                raise
+        drain()
+        for i, size in enumerate(sizes):
+            report(i, size)
+    return results
+
+
+def _default_workers() -> int:
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
+
+
+def build_synthetic_set(out: str | os.PathLike, sizes: dict[str, tuple[int, int]] | None = None, seed: int = 0,
+                        config: SyntheticConfig | None = None, exclude_easy: bool = True, overwrite: bool = False,
+                        stream=STDERR, easy_share: float = 0.0, workers: int | None = None,
+                        cache: bool = True) -> dict:
+    """Generate, verify and write a synthetic set with train and test splits.
+
+    Args:
+        out: the set's folder.
+        sizes: ``{kind: (train, test)}`` over :data:`KINDS` (default: :data:`PAPER_SIZES`);
+            "naturalistic" scenarios are kept when feasible (everyday traffic: easy ones count).
+        seed: base seed; each type and split draws from its own generator, so the files do
+            not depend on ``workers``.
+        config: parameter ranges.
+        exclude_easy: drop scenarios that the maintain behaviour solves (counted in the manifest);
+            scenarios that no searched plan solves, and those that only a lane change solves
+            with less than :data:`MIN_REACTION` seconds before the maintain collision, are
+            always dropped and counted.
+        overwrite: replace an existing set.
+        stream: where the progress bar goes (None: silent).
+        easy_share: a set "with easy scenarios" (WES): this share of each critical type's
+            scenarios (rounded) are mild variants (:data:`~sadrl.scenarios.synthetic.MILD`)
+            that "maintain" solves, the rest critical ones selected as usual (easy ones
+            excluded, so the share is exact). 0: none.
+        workers: processes building the (split, type) parts side by side; default: one per
+            available core (at most one per part). 1 builds in this process.
+        cache: also write each split's bank cache (:func:`~sadrl.scenarios.cache.load_set` with
+            ``dt=0.1``), so that the first load takes milliseconds.
+
+    Returns:
+        The manifest (also written as ``manifest.json``).
+    """
+    if not 0.0 <= easy_share <= 1.0:
+        raise ValueError(f"build_synthetic_set: easy_share must lie in [0, 1], got {easy_share}")
+    sizes = sizes or PAPER_SIZES
+    config = config or SyntheticConfig()
+    unknown = set(sizes) - set(KINDS)
+    if unknown:
+        raise ValueError(f"build_synthetic_set: unknown scenario type(s) {sorted(unknown)}, expected {KINDS}")
+    with _Staging(Path(out), overwrite) as stage:
+        ranges = {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(config).items()}
+        manifest = {"kind": "synthetic", "seed": seed, "exclude_easy": exclude_easy or easy_share > 0,
+                    "easy_share": easy_share, "min_reaction_s": MIN_REACTION,
+                    "solvability": f"{len(PLANS)} option sequences through the pilot and the shield "
+                                   "(sadrl.scenarios.search.PLANS)",
+                    "config": ranges, "splits": {split: {} for split in SPLITS}}
+        parts = []
+        for s_i, split in enumerate(SPLITS):
+            for k_i, kind in enumerate(KINDS):
+                if kind not in sizes:
+                    continue
+                n = sizes[kind][s_i]
+                n_easy = round(easy_share * n) if kind in TYPES else 0
+                base = seed * 1_000_003 + 97 * k_i + s_i
+                parts.append(_Part(str(stage / split / kind), split, kind, n - n_easy, n_easy, base, base + 50_000,
+                                   config, exclude_easy or easy_share > 0, cache))
+        workers = min(_default_workers() if workers is None else workers, len(parts))
+        results = _run_parts(parts, workers, stream)
+        for part, (entry, _) in zip(parts, results):
+            manifest["splits"][part.split][part.kind] = entry
+        if cache:
+            for split in SPLITS:
+                chosen = sorted((p.kind, back) for p, (_, back) in zip(parts, results) if p.split == split)
+                scenarios = [sc for _, back in chosen for sc in pickle.loads(back)]
+                if scenarios:
+                    write_cache(stage / split, [kind for kind, _ in chosen], make_bank(scenarios).validate(), 0.1)
+        atomic_write_json(stage / "manifest.json", manifest)
+    return manifest
+
+
+def _maintain_shares(scenarios: list[Scenario]) -> dict[str, float]:
+    codes = maintain_outcomes(make_bank(scenarios).validate())
+    return {t.label: float((codes == int(t)).float().mean()) for t in Termination if t != Termination.RUNNING}
+
+
+def build_real_road_set(out: str | os.PathLike, recordings: list, test_share: float = 0.15, seed: int = 0,
+                        dt: float = 0.1, overwrite: bool = False, stream=STDERR,
+                        max_speed_change: float | None = None, strict: bool = False,
+                        limits: ReadLimits = DEFAULT_LIMITS) -> dict:
+    """Ego-centric scenarios from CommonRoad recordings, split by recording, written as a set.
+
+    Each recording that reads feeds either train or test (:func:`split_by_recording`); every
+    vehicle recorded long enough becomes an ego (:func:`extract_ego_scenarios`, with
+    ``max_speed_change`` only those of near-constant speed); infeasible ones are dropped and
+    counted. The manifest also reports how "maintain" ends in each split (``maintain_shares``)
+    and in each recording (``per_recording``: egos, mean initial ego speed, maintain shares), the
+    calibration figure.
+
+    A recording that does not read (:class:`~sadrl.scenarios.commonroad_types.CommonRoadError`, a file
+    error) is skipped: named with the reason in the manifest (``skipped``: ``[{"file", "error"}]``)
+    and, one line per file, on ``stream``; the others are split as if it were not there. With
+    ``strict`` its error is raised instead, and nothing is written. Recordings are read under
+    ``limits`` (:class:`~sadrl.scenarios.commonroad_limits.ReadLimits`).
+    """
+    with _Staging(Path(out), overwrite) as stage:
+        egos_of, dropped_of, skipped = {}, {}, []
+        with progress_bar(len(recordings), "recordings", stream, unit="file") as bar:
+            for path in recordings:
+                try:
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore")
+                        recording = read_commonroad(path, limits=limits)
+                except (CommonRoadError, OSError) as e:
+                    if strict:
+                        raise  # the bar ends its line on the way out, before the error's
+                    error = user_error_message(e)  # names the file, and the line where there is one
+                    skipped.append({"file": Path(path).name,
+                                    "error": error if str(path) in error else f"{path}: {error}"})
+                else:
+                    egos = extract_ego_scenarios(recording, dt=dt, max_speed_change=max_speed_change)
+                    egos_of[path] = [sc for sc in egos if not feasibility_problems(sc)]
+                    dropped_of[path] = len(egos) - len(egos_of[path])
+                bar.update()
+        for skip in skipped if stream is not None else ():  # after the progress bar's last line
+            stream.write(f"sadrl: skipped {skip['error']}\n")
+        if not egos_of:
+            raise ValueError(f"build_real_road_set: none of the {len(recordings)} recording(s) reads"
+                             + (f" ({skipped[0]['error']})" if skipped else ""))
+        train, test = split_by_recording(list(egos_of), test_share, seed)
+        manifest = {"kind": "real-road", "seed": seed, "dt": dt, "max_speed_change": max_speed_change, "splits": {},
+                    "skipped": skipped}
+        for split, files in (("train", train), ("test", test)):
+            kept = [sc for path in files for sc in egos_of[path]]
+            per_recording = {  # calibration: how "maintain" ends in them (the paper: 92 % reach the goal)
+                Path(path).name: {"egos": len(ok), "mean_speed": sum(sc.ego[3] for sc in ok) / len(ok),
+                                  "maintain_shares": _maintain_shares(ok)}
+                for path in files if (ok := egos_of[path])}
+            _write_scenarios(stage / split / "real", "real", kept)
+            entry = {"count": len(kept), "infeasible": sum(dropped_of[p] for p in files),
+                     "recordings": [Path(p).name for p in files]}
+            if kept:
+                entry["maintain_shares"] = _maintain_shares(kept)
+                entry["per_recording"] = per_recording
+            manifest["splits"][split] = {"real": entry}
+        atomic_write_json(stage / "manifest.json", manifest)
+    return manifest
+
+
+def default_set_dir() -> Path:
+    """Where the embedded default set lives: ``$SADRL_DATA/default-v4`` or ``~/.cache/sadrl/default-v4``."""
+    base = Path(os.environ.get("SADRL_DATA", Path.home() / ".cache" / "sadrl"))
+    return base / "default-v4"
+
+
+def ensure_default_set(stream=STDERR) -> Path:
+    """The embedded default set, built deterministically (seed 0, :data:`DEFAULT_SIZES`) on first use."""
+    folder = default_set_dir()
+    if not (folder / "manifest.json").exists():
+        build_synthetic_set(folder, DEFAULT_SIZES, seed=0, overwrite=folder.exists(), stream=stream)
+    return folder

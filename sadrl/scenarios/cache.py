@@ -1,0 +1,72 @@
+"""A split of a set as one bank, through a cache of the padded tensors beside the files.
+
+``SPLIT/.bank-<kinds>.pt`` holds the bank of the split's files of those kinds, keyed by the
+files' names, sizes and modification times and by the time step; :func:`load_set` reads it
+(``torch.load(weights_only=True)``) when it matches the files and rebuilds it otherwise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import io
+import os
+from pathlib import Path
+
+import torch
+
+from sadrl.envs.bank import ScenarioBank
+from sadrl.io import atomic_write_bytes
+from sadrl.scenarios.builders import make_bank
+from sadrl.scenarios.commonroad_read import read_commonroad
+from sadrl.scenarios.from_commonroad import scenario_from_commonroad
+
+__all__ = ["load_set", "write_cache"]
+
+
+def _fingerprint(files: list[Path]) -> str:
+    h = hashlib.sha256()
+    for f in files:
+        st = f.stat()
+        h.update(f"{f.name}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
+    return h.hexdigest()
+
+
+def load_set(folder: str | os.PathLike, split: str = "train", kinds: list[str] | None = None,
+             dt: float = 0.1) -> ScenarioBank:
+    """The scenarios of one split (all types, or ``kinds``) as one validated bank, via the cache."""
+    folder = Path(folder)
+    root = folder / split
+    if not root.is_dir():
+        raise FileNotFoundError(f"{root}: no such split in the set {folder}")
+    kinds = sorted(kinds or [p.name for p in root.iterdir() if p.is_dir()])
+    files = _split_files(root, kinds)
+    if not files:
+        raise FileNotFoundError(f"{root}: no scenario files for {kinds}")
+    cache = _cache_path(root, kinds)
+    if cache.exists():
+        try:
+            data = torch.load(cache, weights_only=True)
+            if data.get("fingerprint") == _fingerprint(files) and data.get("dt") == dt:
+                return ScenarioBank(**data["fields"], batch_size=[len(files)]).validate()
+        except Exception:  # a corrupt or foreign cache is rebuilt, never trusted
+            pass
+    bank = make_bank([scenario_from_commonroad(read_commonroad(f), dt=dt) for f in files]).validate()
+    write_cache(root, kinds, bank, dt)
+    return bank
+
+
+def _split_files(root: Path, kinds: list[str]) -> list[Path]:
+    return [f for kind in kinds for f in sorted((root / kind).glob("*.xml"))]
+
+
+def _cache_path(root: Path, kinds: list[str]) -> Path:
+    return root / f".bank-{'-'.join(kinds)}.pt"
+
+
+def write_cache(root: Path, kinds: list[str], bank: ScenarioBank, dt: float) -> None:
+    """Save ``bank`` (read from the files of ``kinds`` under ``root``) as their cache, atomically."""
+    fields = {f.name: getattr(bank, f.name) for f in dataclasses.fields(ScenarioBank)}
+    buf = io.BytesIO()
+    torch.save({"fingerprint": _fingerprint(_split_files(root, kinds)), "dt": dt, "fields": fields}, buf)
+    atomic_write_bytes(_cache_path(root, kinds), buf.getvalue())
