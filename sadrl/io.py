@@ -96,8 +96,9 @@ class _Current:
 
 STDOUT, STDERR = _Current("stdout"), _Current("stderr")
 
-#: Least seconds between two redraws of a progress bar: on a terminal, and elsewhere (a log file, a pipe).
-TERMINAL_REFRESH, LOG_REFRESH = 0.1, 60.0
+#: ``(delay, interval)`` of a progress bar: seconds before it first shows, and least seconds between
+#: two redraws; on a terminal, and elsewhere (a log file, a pipe, a captured stream).
+TERMINAL_REFRESH, LOG_REFRESH = (1.0, 0.1), (60.0, 60.0)
 
 
 def _isatty(stream) -> bool:
@@ -110,15 +111,17 @@ def _isatty(stream) -> bool:
 def progress_bar(total: int, desc: str, stream=STDERR, unit: str = "it"):
     """A ``tqdm`` bar on ``stream`` (None: no output): count, rate, elapsed time and time left.
 
-    On a terminal it redraws at most every :data:`TERMINAL_REFRESH` seconds. On anything else
-    (a log file, a pipe, a captured stream) at most every :data:`LOG_REFRESH` seconds and once
-    at the end, so that a log gets a line a minute, not one per update. Use it as a context
-    manager (it ends its line when closed) and move it with ``update(n)``.
+    On a terminal it shows after a second and redraws at most ten times a second. On anything
+    else (a log file, a pipe, a captured stream) it shows after a minute and redraws at most
+    once a minute, and at the end: a log gets a line a minute, not one per update, and work
+    shorter than a minute (an error at the start included) writes nothing. The timings are
+    :data:`TERMINAL_REFRESH` and :data:`LOG_REFRESH`. Use it as a context manager (it ends its
+    line when closed) and move it with ``update(n)``.
     """
     from tqdm import tqdm
 
     if stream is None:
         return tqdm(total=total, disable=True)
-    refresh = TERMINAL_REFRESH if _isatty(stream) else LOG_REFRESH
-    return tqdm(total=total, desc=desc, file=stream, unit=unit, mininterval=refresh, maxinterval=max(refresh, 10.0),
-                dynamic_ncols=True)
+    delay, interval = TERMINAL_REFRESH if _isatty(stream) else LOG_REFRESH
+    return tqdm(total=total, desc=desc, file=stream, unit=unit, delay=delay, mininterval=interval,
+                maxinterval=max(interval, 10.0), dynamic_ncols=True)

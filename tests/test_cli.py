@@ -90,6 +90,30 @@ def test_evaluate_baselines_and_a_checkpoint_writes_markdown_and_csv(tmp_path, c
     assert "policy 'nonsense'" in capsys.readouterr().err
 
 
+def test_evaluation_reports_its_progress_in_episodes(monkeypatch):
+    import torch
+
+    import sadrl.io
+    from sadrl.evaluate import evaluate
+    from sadrl.evaluation_report import evaluate_sets
+    from sadrl.modules.baselines import maintain_policy
+    from sadrl.scenarios.builders import random_traffic_bank
+
+    from .test_io import _Terminal
+
+    bank = random_traffic_bank(5, horizon=30, seed=2)
+    heard = []
+    plain = evaluate(maintain_policy(), bank, batch_size=2)
+    counted = evaluate(maintain_policy(), bank, batch_size=2, progress=heard.append)
+    assert sum(heard) == 5 and len(heard) >= 3  # three batches, each episode heard once
+    assert torch.equal(plain.codes, counted.codes) and torch.equal(plain.steps, counted.steps)
+    monkeypatch.setattr(sadrl.io, "TERMINAL_REFRESH", (0.0, 0.0))
+    terminal = _Terminal()
+    evaluate_sets(["maintain", "rule-based"], {"tiny": bank}, stream=terminal)
+    last = terminal.getvalue().split("\r")[-1]
+    assert last.startswith("evaluating: 100%") and "10/10" in last and "rule-based on tiny" in last
+
+
 def _one_error_line(capsys):
     captured = capsys.readouterr()
     lines = captured.err.splitlines()

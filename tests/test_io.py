@@ -1,13 +1,16 @@
-"""sadrl.io: atomic writes whose files and folders follow the user's umask."""
+"""sadrl.io: atomic writes whose files and folders follow the user's umask; progress bars."""
 
 import contextlib
+import io
 import os
 import stat
+import time
 
 import pytest
 import torch
 
-from sadrl.io import atomic_write_bytes, atomic_write_json, make_temp_dir
+import sadrl.io
+from sadrl.io import atomic_write_bytes, atomic_write_json, make_temp_dir, progress_bar
 
 
 @contextlib.contextmanager
@@ -78,3 +81,37 @@ def test_a_failed_write_leaves_the_old_file(tmp_path, monkeypatch, write, fails)
     monkeypatch.undo()
     assert target.read_bytes() == old and [p.name for p in tmp_path.iterdir()] == ["a.pt"]
     assert load_checkpoint(target)["weights"].tolist() == [4.0] * 4
+
+
+class _Terminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def _run(bar_stream, updates, pause):
+    with progress_bar(updates, "work", bar_stream, unit="item") as bar:
+        for _ in range(updates):
+            time.sleep(pause)
+            bar.update()
+    return bar_stream.getvalue().count("\r")
+
+
+def test_a_progress_bar_in_a_log_draws_at_most_once_an_interval_and_at_the_end(monkeypatch):
+    log = io.StringIO()
+    _run(log, 2000, 0.0)
+    assert log.getvalue() == ""  # shorter than the first interval: nothing at all
+    monkeypatch.setattr(sadrl.io, "LOG_REFRESH", (0.25, 0.25))
+    log = io.StringIO()
+    draws = _run(log, 40, 0.025)  # one second of work
+    assert 1 <= draws <= 5 and "40/40" in log.getvalue() and log.getvalue().endswith("\n")
+
+
+def test_a_progress_bar_on_a_terminal_redraws_often_with_elapsed_time_and_eta(monkeypatch):
+    monkeypatch.setattr(sadrl.io, "TERMINAL_REFRESH", (0.0, 0.05))
+    terminal = _Terminal()
+    assert _run(terminal, 20, 0.025) >= 6
+    last = terminal.getvalue().split("\r")[-1]
+    assert last.startswith("work: 100%") and "20/20 [00:00<00:00" in last  # elapsed<left
+    assert _run(io.StringIO(), 20, 0.025) == 0  # the same work, in a log: nothing
+    assert progress_bar(3, "none", None).disable
+

@@ -105,5 +105,5 @@ class CommonRoadScenario:
     lanelets: dict[int, Lanelet]
     obstacles: list[Obstacle]
     planning_problems: list[PlanningProblem]
-    skipped: list[str] = field(default_factory=list)  # warnings issued while reading
+    skipped: list[str] = field(default_factory=list)  # the warnings of the reading
     limits: ReadLimits = DEFAULT_LIMITS  # those it was read under, for the conversion to a bank
