@@ -1,4 +1,4 @@
-"""Small I/O helpers: atomic writes, so an interrupted run never leaves a half-written file.
+"""Small I/O helpers: atomic writes, so an interrupted run never leaves a half-written file; progress bars.
 
 Files and folders made here get the permissions any other program's would: the kernel applies
 the user's umask (``0o666 & ~umask`` for files, ``0o777 & ~umask`` for folders), so under the
@@ -15,7 +15,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_json", "make_temp_dir", "STDOUT", "STDERR"]
+__all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_json", "make_temp_dir", "progress_bar", "STDOUT",
+           "STDERR"]
 
 _TRIES = 100
 
@@ -89,5 +90,38 @@ class _Current:
     def flush(self) -> None:
         getattr(sys, self.name).flush()
 
+    def isatty(self) -> bool:
+        return _isatty(getattr(sys, self.name))
+
 
 STDOUT, STDERR = _Current("stdout"), _Current("stderr")
+
+#: ``(delay, interval)`` of a progress bar: seconds before it first shows, and least seconds between
+#: two redraws; on a terminal, and elsewhere (a log file, a pipe, a captured stream).
+TERMINAL_REFRESH, LOG_REFRESH = (1.0, 0.1), (60.0, 60.0)
+
+
+def _isatty(stream) -> bool:
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError, OSError):  # no such method, or a closed file
+        return False
+
+
+def progress_bar(total: int, desc: str, stream=STDERR, unit: str = "it"):
+    """A ``tqdm`` bar on ``stream`` (None: no output): count, rate, elapsed time and time left.
+
+    On a terminal it shows after a second and redraws at most ten times a second. On anything
+    else (a log file, a pipe, a captured stream) it shows after a minute and redraws at most
+    once a minute, and at the end: a log gets a line a minute, not one per update, and work
+    shorter than a minute (an error at the start included) writes nothing. The timings are
+    :data:`TERMINAL_REFRESH` and :data:`LOG_REFRESH`. Use it as a context manager (it ends its
+    line when closed) and move it with ``update(n)``.
+    """
+    from tqdm import tqdm
+
+    if stream is None:
+        return tqdm(total=total, disable=True)
+    delay, interval = TERMINAL_REFRESH if _isatty(stream) else LOG_REFRESH
+    return tqdm(total=total, desc=desc, file=stream, unit=unit, delay=delay, mininterval=interval,
+                maxinterval=max(interval, 10.0), dynamic_ncols=True)

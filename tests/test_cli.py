@@ -63,10 +63,10 @@ def test_render_writes_a_png(tmp_path, capsys):
 
 
 def test_evaluate_baselines_and_a_checkpoint_writes_markdown_and_csv(tmp_path, capsys):
-    import sadrl.scenarios.datasets as ds
-    from sadrl.envs.builders import random_traffic_bank
+    import sadrl.scenarios.building as ds
     from sadrl.modules.hierarchy import make_env
     from sadrl.modules.networks import make_option_actor, make_q_network
+    from sadrl.scenarios.builders import random_traffic_bank
     from sadrl.trainers._common import save_checkpoint
 
     ds.build_synthetic_set(tmp_path / "set", {"A": (1, 2)}, seed=0, stream=None, workers=1)
@@ -88,6 +88,30 @@ def test_evaluate_baselines_and_a_checkpoint_writes_markdown_and_csv(tmp_path, c
     assert out.with_suffix(".md").exists()
     assert main(["evaluate", "nonsense", "--sets", str(tmp_path / "set"), "--out", str(out)]) == 1
     assert "policy 'nonsense'" in capsys.readouterr().err
+
+
+def test_evaluation_reports_its_progress_in_episodes(monkeypatch):
+    import torch
+
+    import sadrl.io
+    from sadrl.evaluate import evaluate
+    from sadrl.evaluation_report import evaluate_sets
+    from sadrl.modules.baselines import maintain_policy
+    from sadrl.scenarios.builders import random_traffic_bank
+
+    from .test_io import _Terminal
+
+    bank = random_traffic_bank(5, horizon=30, seed=2)
+    heard = []
+    plain = evaluate(maintain_policy(), bank, batch_size=2)
+    counted = evaluate(maintain_policy(), bank, batch_size=2, progress=heard.append)
+    assert sum(heard) == 5 and len(heard) >= 3  # three batches, each episode heard once
+    assert torch.equal(plain.codes, counted.codes) and torch.equal(plain.steps, counted.steps)
+    monkeypatch.setattr(sadrl.io, "TERMINAL_REFRESH", (0.0, 0.0))
+    terminal = _Terminal()
+    evaluate_sets(["maintain", "rule-based"], {"tiny": bank}, stream=terminal)
+    last = terminal.getvalue().split("\r")[-1]
+    assert last.startswith("evaluating: 100%") and "10/10" in last and "rule-based on tiny" in last
 
 
 def _one_error_line(capsys):
