@@ -75,7 +75,7 @@ def test_a_period_of_one_step_reproduces_the_flat_policy():
         data = env.rollout(80, policy, break_when_any_done=False)
         outcomes.append((data["option"], data["next", "termination"], data["next", "state", "ego"]))
     for a, b in zip(*outcomes):
-        assert torch.equal(a, b)
+        assert (a == b).all()
 
 
 def test_rollouts_mark_decisions_and_hold_options():

@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from sadrl.envs.dynamics import VEHICLE_TYPE_2, constrain_controls, rk4_step
+from sadrl.envs.state import EgoState
 
 vehiclemodels = pytest.importorskip("vehiclemodels")
 from vehiclemodels.parameters_vehicle2 import parameters_vehicle2  # noqa: E402
@@ -14,6 +15,10 @@ from vehiclemodels.vehicle_dynamics_ks import vehicle_dynamics_ks  # noqa: E402
 
 DT, STEPS = 0.1, 100  # a 10 s rollout
 
+
+def _rk4(x, u, dt, p, **kw):
+    """:func:`rk4_step` on CommonRoad state vectors ``(..., 5)`` (the reference's layout)."""
+    return torch.stack(tuple(rk4_step(EgoState(*x.unbind(-1)), u, dt, p, **kw)), dim=-1)
 
 def _reference_rk4(x0, controls, p, dtype=np.float64):
     """The reference right-hand side, RK4-integrated in ``dtype`` (float32: what a float32 rollout can reach)."""
@@ -36,7 +41,7 @@ def _float32_rollout(x0, controls):
     state = x0.to(torch.float32)
     ours = [state]
     for k in range(STEPS):
-        state = rk4_step(state, controls[:, k].to(torch.float32), DT, VEHICLE_TYPE_2)
+        state = _rk4(state, controls[:, k].to(torch.float32), DT, VEHICLE_TYPE_2)
         ours.append(state)
     return torch.stack(ours, dim=1).double().numpy()
 
@@ -93,7 +98,7 @@ def test_constraints_match_reference_elementwise():
     state[::7, 2] = p.steering.max  # exactly at the limits
     state[::11, 3] = p.longitudinal.v_min
     u = (torch.rand(n, 2, generator=gen, dtype=torch.float64) * 2 - 1) * torch.tensor([0.8, 20.0], dtype=torch.float64)
-    ours = constrain_controls(state, u, VEHICLE_TYPE_2).numpy()
+    ours = constrain_controls(EgoState(*state.unbind(-1)), u, VEHICLE_TYPE_2).numpy()
     for i in range(n):
         assert ours[i, 0] == pytest.approx(steering_constraints(state[i, 2].item(), u[i, 0].item(), p.steering))
         assert ours[i, 1] == pytest.approx(acceleration_constraints(state[i, 3].item(), u[i, 1].item(), p.longitudinal))
@@ -113,7 +118,7 @@ def test_braking_at_standstill_does_not_move_without_reverse(dtype):
     brake = torch.tensor([0.0, -20.0], dtype=dtype).expand(4, 2)  # beyond the limit: -11.5 m/s^2
     start = state.clone()
     for _ in range(20):  # 2 s
-        state = rk4_step(state, brake, DT, VEHICLE_TYPE_2, allow_reverse=False)
+        state = _rk4(state, brake, DT, VEHICLE_TYPE_2, allow_reverse=False)
         assert (state[:, 3] == 0).all()
     assert torch.allclose(state[:, :2], start[:, :2], atol=1e-6, rtol=0)
     assert torch.equal(state[:, 4], start[:, 4])
@@ -124,7 +129,7 @@ def test_braking_to_a_stop_never_moves_backwards(v0, accel):
     state = torch.tensor([[0.0, 0.0, 0.02, v0, 0.4]], dtype=torch.float64)
     states = [state]
     for _ in range(30):
-        state = rk4_step(state, torch.tensor([[0.0, accel]], dtype=torch.float64), DT, VEHICLE_TYPE_2,
+        state = _rk4(state, torch.tensor([[0.0, accel]], dtype=torch.float64), DT, VEHICLE_TYPE_2,
                          allow_reverse=False)
         states.append(state)
     states = torch.cat(states)
@@ -137,7 +142,7 @@ def test_braking_to_a_stop_never_moves_backwards(v0, accel):
 def test_reversing_still_works_with_allow_reverse():
     state = torch.tensor([[0.0, 0.0, 0.0, 0.0, 0.0]], dtype=torch.float64)
     for _ in range(10):  # 1 s at -2 m/s^2
-        state = rk4_step(state, torch.tensor([[0.0, -2.0]], dtype=torch.float64), DT, VEHICLE_TYPE_2)
+        state = _rk4(state, torch.tensor([[0.0, -2.0]], dtype=torch.float64), DT, VEHICLE_TYPE_2)
     assert state[0, 3].item() == pytest.approx(-2.0) and state[0, 0].item() == pytest.approx(-1.0)
 
 

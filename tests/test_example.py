@@ -49,7 +49,7 @@ def test_the_example_policy_brakes_hard_within_20_m_of_the_lead():
     r = env.rollout(60, hierarchical_policy(example_policy(ex), pilot, decision_period=0.0))[0]
     received = torch.stack(received)  # the controls the simulator got
     gap = r["observation", "neighbors"][:, ex.LEAD, ex.GAP] * ex.SENSOR_RANGE
-    speed, next_speed = r["state", "ego"][:, 3], r["next", "state", "ego"][:, 3]
+    speed, next_speed = r["state", "ego", "v"], r["next", "state", "ego", "v"]
     near = (gap < 20.0) & (speed > 1.0)
     far = gap >= 40.0
     assert near.sum() >= 5 and far.sum() >= 5

@@ -12,13 +12,13 @@ from sadrl.envs.highway import HighwayEnv
 from sadrl.envs.metrics import Termination
 from sadrl.envs import observation as ob
 from sadrl.envs.observation import EGO_FEATURES, GOAL_FEATURES, NEIGHBOR_FEATURES, NEIGHBOR_SLOTS
+from sadrl.envs.observation import EGO_INDEX as EGO
+from sadrl.envs.observation import NEIGHBOR_INDEX as NB
+from sadrl.envs.observation import SLOT_INDEX as SLOT
+from sadrl.envs.state import EgoState, HighwayState
 
 from .conftest import devices
 from .scenarios import LANE, bank, curved_road, free_road_goal, stopped_car_ahead
-
-EGO = {name: i for i, name in enumerate(EGO_FEATURES)}
-NB = {name: i for i, name in enumerate(NEIGHBOR_FEATURES)}
-SLOT = {name: i for i, name in enumerate(NEIGHBOR_SLOTS)}
 
 
 @pytest.fixture(scope="module")
@@ -168,7 +168,7 @@ def test_standstill():
     # stops after 1 s (5 m/s at -5 m/s^2), below 0.5 m/s from t = 0.9 s; then more than 2 s
     assert 29 <= k + 1 <= 31
     assert out["terminated"].item()
-    assert env.reset()["state", "ego"][0, 3] == 5.0
+    assert env.reset()["state", "ego", "v"][0] == 5.0
 
 
 @pytest.mark.parametrize("compile", [False, True])
@@ -179,11 +179,12 @@ def test_braking_at_standstill_stays_put_unless_reverse_is_allowed(compile):
     outs = run_constant(env, [0.0, -11.5], 20)  # 2 s, before the standstill time ends the episode
     assert len(outs) == 20
     for out in outs:
-        assert torch.allclose(out["state", "ego"][0, :2], start[:2], atol=1e-6, rtol=0)
-        assert out["state", "ego"][0, 3].item() == 0.0
+        ego = out["state", "ego"][0]
+        assert abs(ego["x"] - start["x"]) <= 1e-6 and abs(ego["y"] - start["y"]) <= 1e-6
+        assert ego["v"].item() == 0.0
     env = HighwayEnv(bank(scenario), config=HighwayConfig(allow_reverse=True), seed=0)
     ego = run_constant(env, [0.0, -2.0], 10)[-1]["state", "ego"][0]
-    assert ego[3].item() == pytest.approx(-2.0) and (ego[0] - start[0]).item() == pytest.approx(-1.0, abs=1e-4)
+    assert ego["v"].item() == pytest.approx(-2.0) and (ego["x"] - start["x"]).item() == pytest.approx(-1.0, abs=1e-4)
 
 
 def test_offroad_when_steering_away():
@@ -194,12 +195,12 @@ def test_offroad_when_steering_away():
     ego = out["state", "ego"][0]
     # The left road edge is at y = 3 * 3.5 - 0.5 * 3.5 = 8.75 m (middle lane centre y = 3.5).
     b = env.config.vehicle.b
-    cy, psi = ego[1] + b * torch.sin(ego[4]), ego[4]
+    cy, psi = ego["y"] + b * torch.sin(ego["yaw"]), ego["yaw"]
     hl, hw = env.config.vehicle.length / 2, env.config.vehicle.width / 2
     top = cy + hl * torch.sin(psi).abs() + hw * torch.cos(psi)
     assert top > 8.75
     prev = outs[k - 1]["state", "ego"][0]
-    cy0, psi0 = prev[1] + b * torch.sin(prev[4]), prev[4]
+    cy0, psi0 = prev["y"] + b * torch.sin(prev["yaw"]), prev["yaw"]
     assert cy0 + hl * torch.sin(psi0).abs() + hw * torch.cos(psi0) <= 8.75
 
 
@@ -215,7 +216,7 @@ def test_partial_reset_only_resets_finished_sub_envs():
         if td["next", "done"][0].item():
             assert td_next["state", "t"][0] == 0 and td_next["state", "scenario"][0] == 0
             assert td_next["state", "t"][1] == td["next", "state", "t"][1]  # the other one goes on
-            torch.testing.assert_close(td_next["state", "ego"][1], td["next", "state", "ego"][1])
+            torch.testing.assert_close(td_next["state", "ego"][1].to_dict(), td["next", "state", "ego"][1].to_dict())
             seen_reset = True
         td = td_next
     assert seen_reset
@@ -260,6 +261,33 @@ def test_observation_on_a_hand_built_scene():
         assert nb[SLOT[slot], NB["present"]] == 0 and nb[SLOT[slot], NB["gap"]] == 1.0
     assert goal[0] == pytest.approx((800.0 - 50.0) / 500.0)
     assert goal[1] == pytest.approx(10.0 / 10.0)  # horizon 100 steps of 0.1 s
+    # Decoded, the same scene in physical units.
+    e, n = ob.decode_ego(obs["ego"], num_lanes=3), ob.decode_neighbors(obs["neighbors"], env.config.sensor_range)
+    assert e.speed.item() == pytest.approx(20.0) and e.lane_index.item() == 1 and e.lane_index.dtype == torch.long
+    assert e.lane_width.item() == pytest.approx(LANE) and bool(e.lane_left_exists) and bool(e.lane_right_exists)
+    assert e.left_edge_distance.item() == pytest.approx(1.5 * LANE, abs=1e-4) and e.acceleration.item() == 0.0
+    assert n.gap[0, SLOT["lead"]].item() == pytest.approx(40.0 - 2.254 - 2.25, abs=1e-2)
+    assert n.relative_speed[0, SLOT["lead"]].item() == pytest.approx(-20.0)
+    assert n.lateral_offset[0, SLOT["left_follower"]].item() == pytest.approx(LANE, abs=1e-4)
+    assert n.present[0].tolist() == [False, True, True, False, False, False]
+    assert torch.equal(ob.encode_ego(ob.decode_ego(obs["ego"], 3), 3), obs["ego"])
+
+
+def test_state_is_named_and_starts_at_the_scenarios_ego(traffic):
+    env = HighwayEnv(traffic, batch_size=3, seed=0)
+    td = env.reset()
+    assert set(td["state", "ego"].keys()) == set(EgoState._fields)
+    assert env.observation_spec["state"].is_in(td["state"])
+    ego, scen, b = EgoState.from_tensordict(td["state", "ego"]), td["state", "scenario"], env.config.vehicle.b
+    # The scenario gives the box centre; the KS state holds the rear axle, b behind it.
+    torch.testing.assert_close(ego.x + b * torch.cos(ego.yaw), traffic.ego_x[scen].float())
+    torch.testing.assert_close(ego.y + b * torch.sin(ego.yaw), traffic.ego_y[scen].float())
+    torch.testing.assert_close(ego.v, traffic.ego_v[scen].float())
+    assert (ego.steer == 0).all()
+    state = HighwayState.from_tensordict(td["state"])
+    assert all(torch.equal(a, b) for a, b in zip(state.ego, ego)) and torch.equal(state.t, torch.zeros(3, dtype=torch.long))
+    after = env.step(td.set("action", torch.zeros(3, 2)))["next", "state"]
+    assert torch.equal(after["t"], torch.ones(3, dtype=torch.long)) and set(after.keys()) == set(HighwayState._fields)
 
 
 def test_curved_road_lane_frame():
@@ -289,14 +317,14 @@ def test_nan_action_raises_and_out_of_range_is_clipped():
         env.step(td)
     td = env.reset()
     td["action"] = torch.tensor([[0.0, 100.0]])
-    fast = env.step(td)["next", "state", "ego"][0, 3]
+    fast = env.step(td)["next", "state", "ego", "v"][0]
     td = env.reset()
     td["action"] = torch.tensor([[0.0, 11.5]])
-    assert env.step(td)["next", "state", "ego"][0, 3] == fast
+    assert env.step(td)["next", "state", "ego", "v"][0] == fast
     env0 = HighwayEnv(bank(free_road_goal()), config=HighwayConfig(invalid_action="zero"), seed=0)
     td = env0.reset()
     td["action"] = torch.tensor([[float("nan"), float("nan")]])
-    assert torch.isfinite(env0.step(td)["next", "state", "ego"]).all()
+    assert all(torch.isfinite(x).all() for x in env0.step(td)["next", "state", "ego"].values())
 
 
 def test_reward_weights_and_shaping_from_config():
@@ -319,4 +347,4 @@ def test_compiled_step_matches_eager(traffic):
     b = compiled.rollout(120, break_when_any_done=False)
     assert (a["next", "termination"] == b["next", "termination"]).all()
     assert a["next", "done"].sum() > 6
-    torch.testing.assert_close(a.exclude("state").to_dict(), b.exclude("state").to_dict(), rtol=1e-4, atol=1e-4)
+    torch.testing.assert_close(a.to_dict(), b.to_dict(), rtol=1e-4, atol=1e-4)

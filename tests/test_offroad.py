@@ -9,6 +9,7 @@ from sadrl.envs.builders import Scenario, arc_road, make_bank, straight_road
 from sadrl.envs.geometry import box_corners
 from sadrl.envs.highway import HighwayEnv
 from sadrl.envs.road import project_points
+from sadrl.envs.state import EgoState
 
 shapely = pytest.importorskip("shapely")
 from shapely.geometry import LineString, Point  # noqa: E402
@@ -47,10 +48,11 @@ def test_offroad_matches_shapely(kind):
     yaw = heading + (torch.rand(n, generator=gen, dtype=torch.float64) * 2 - 1) * 0.3
     vp = env.config.vehicle
     scen = torch.zeros(n, dtype=torch.long)
-    ego = torch.stack((cx - vp.b * torch.cos(yaw), cy - vp.b * torch.sin(yaw), torch.zeros(n), torch.full((n,), 20.0),
-                       yaw), dim=-1).float()
+    ego = EgoState(x=cx - vp.b * torch.cos(yaw), y=cy - vp.b * torch.sin(yaw), steer=torch.zeros(n),
+                   v=torch.full((n,), 20.0), yaw=yaw)
+    ego = EgoState(*(f.float() for f in ego))
     hint = project_points(env._road, scen, cx[:, None].float(), cy[:, None].float()).segment[:, 0]
-    ours = env._evaluate(scen, torch.zeros_like(scen), ego, hint, env._window_centre)["offroad"]
+    ours = env._evaluate(scen, torch.zeros_like(scen), ego, torch.zeros(n), hint, env._window_centre)["offroad"]
     corners = box_corners(cx, cy, yaw, torch.tensor(vp.length), torch.tensor(vp.width))
     ref, margin = [], []
     for c in corners.tolist():

@@ -10,12 +10,12 @@ from .scenarios import LANE, bank, free_road_goal, lane_y
 from sadrl.envs.builders import Scenario, arc_road, straight_road
 from sadrl.envs.config import HighwayConfig
 from sadrl.envs.dynamics import VEHICLE_TYPE_2, constrain_controls
+from sadrl.envs.state import EgoState
 from sadrl.envs.metrics import Termination
-from sadrl.envs.observation import EGO_FEATURES
+from sadrl.envs.observation import EGO_INDEX as EGO
 from sadrl.modules.options import LONGITUDINAL, NUM_OPTIONS, OPTIONS, OptionConfig, option_index
 from sadrl.modules.shield import ShieldConfig
 
-EGO = {name: i for i, name in enumerate(EGO_FEATURES)}
 OFF = ShieldConfig(enabled=False)
 
 
@@ -77,11 +77,11 @@ def test_no_option_breaks_the_vehicle_limits():
     out, env, _ = drive(bank(sc), lambda t: int(plan[t]), 600, shield=OFF, stop_when_done=True)
     p = VEHICLE_TYPE_2
     for td in out:
-        u, x = td["action"], td["state", "ego"]
+        u, x = td["action"], EgoState.from_tensordict(td["state", "ego"])
         assert (u[:, 0].abs() <= p.steer_rate_max + 1e-6).all()
         assert torch.allclose(constrain_controls(x, u, p), u, atol=1e-6)  # nothing left to clip
-        assert (td["next", "state", "ego"][:, 3] >= 0).all()
-        assert (td["next", "state", "ego"][:, 2].abs() <= p.steer_max).all()
+        assert (td["next", "state", "ego", "v"] >= 0).all()
+        assert (td["next", "state", "ego", "steer"].abs() <= p.steer_max).all()
 
 
 @pytest.mark.parametrize("part", LONGITUDINAL)
@@ -92,7 +92,7 @@ def test_longitudinal_parts_track_their_acceleration_and_stop_at_zero(part):
     target = OptionConfig().accelerations[LONGITUDINAL.index(part)]
     first = out[0]["next", "state", "accel"].item()
     assert first == pytest.approx(target, abs=1e-3)
-    speeds = [td["next", "state", "ego"][0, 3].item() for td in out]
+    speeds = [td["next", "state", "ego", "v"][0].item() for td in out]
     assert min(speeds) >= 0.0
     if target < 0:
         assert speeds[-1] == pytest.approx(0.0, abs=1e-4)  # braked to a stop, not beyond
@@ -153,7 +153,7 @@ def check_braked_change_then_drive_on(scenarios, hold_options, hold, on=200):
     end = out[hold - 1]["next"]
     for i in range(n):
         assert all(int(td["next", "termination"][i]) == Termination.RUNNING for td in out), i  # never off the road
-        stopped = end["state", "ego"][i, 3].item() < 1e-3
+        stopped = end["state", "ego", "v"][i].item() < 1e-3
         # Stopped, or the change is over (and some seconds of keep lane have passed): aligned.
         assert stopped or int(end["pilot", "direction"][i]) == 0, i
         assert heading(out[hold - 1], i) <= 2.0, (i, heading(out[hold - 1], i))

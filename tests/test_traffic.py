@@ -7,23 +7,23 @@ import torch
 from sadrl.envs.builders import Scenario, Track, make_bank, straight_road
 from sadrl.envs.geometry import boxes_overlap
 from sadrl.envs.highway import HighwayEnv
-from sadrl.envs.observation import LATERAL_SCALE, SPEED_SCALE
+from sadrl.envs.observation import EGO_INDEX, LATERAL_SCALE, SPEED_SCALE
 from sadrl.envs.road import project_points
-from sadrl.envs.traffic import COL
+from sadrl.envs.state import EgoState, TrafficState
 
 
-def brute_force_neighbors(ego_s, ego_d, ego_v, ego_lane, ego_length, rows, sensor_range):
+def brute_force_neighbors(ego_s, ego_d, ego_v, ego_lane, ego_length, veh, sensor_range):
     """Nearest vehicle per slot by scanning every vehicle; ties go to the lowest index."""
     out = torch.zeros(len(ego_s), 6, 4)
     for b in range(len(ego_s)):
         for slot in range(6):
             rel, follower = slot // 2 - 1, slot % 2 == 1
             best = None
-            for n in range(rows.shape[1]):
-                r = rows[b, n]
-                ds = (r[COL["s"]] - ego_s[b]).item()
-                lane = int(r[COL["lane"]])
-                if r[COL["valid"]] < 0.5 or lane < 0 or lane - int(ego_lane[b]) != rel:
+            for n in range(veh.s.shape[1]):
+                r = TrafficState(*(f[b, n] for f in veh))
+                ds = (r.s - ego_s[b]).item()
+                lane = int(r.lane)
+                if not r.valid or lane < 0 or lane - int(ego_lane[b]) != rel:
                     continue
                 if (ds < 0) != follower or abs(ds) > sensor_range:
                     continue
@@ -34,8 +34,8 @@ def brute_force_neighbors(ego_s, ego_d, ego_v, ego_lane, ego_length, rows, senso
             else:
                 dist, r = best
                 out[b, slot] = torch.tensor([
-                    (dist - 0.5 * (ego_length + r[COL["length"]])) / sensor_range,
-                    (r[COL["v"]] - ego_v[b]) / SPEED_SCALE, (r[COL["d"]] - ego_d[b]) / LATERAL_SCALE, 1.0])
+                    (dist - 0.5 * (ego_length + r.length)) / sensor_range,
+                    (r.v - ego_v[b]) / SPEED_SCALE, (r.d - ego_d[b]) / LATERAL_SCALE, 1.0])
     return out
 
 
@@ -72,34 +72,33 @@ def test_fast_search_matches_brute_force():
     n = 600
     scen = torch.randint(0, S, (n,), generator=gen)
     t = torch.randint(0, bank.horizon[0].item() + 1, (n,), generator=gen)
-    rows_all = env._traffic.rows.view(S, T, N, -1)[scen, t]  # (n, N, F)
+    every = TrafficState(*(f.view(S, T, N)[scen, t] for f in env._traffic.vehicles))  # fields (n, N)
     # Half the egos right on top of a present vehicle (collisions), half anywhere.
     pick = torch.randint(0, N, (n,), generator=gen)
-    host = rows_all[torch.arange(n), pick]
-    cx = torch.where(torch.arange(n) % 2 == 0, host[:, COL["x"]] + 3 * torch.randn(n, generator=gen),
+    host = TrafficState(*(f[torch.arange(n), pick] for f in every))
+    cx = torch.where(torch.arange(n) % 2 == 0, host.x + 3 * torch.randn(n, generator=gen),
                      40 + 300 * torch.rand(n, generator=gen))
-    cy = torch.where(torch.arange(n) % 2 == 0, host[:, COL["y"]] + 1.5 * torch.randn(n, generator=gen),
+    cy = torch.where(torch.arange(n) % 2 == 0, host.y + 1.5 * torch.randn(n, generator=gen),
                      -1.5 + 13 * torch.rand(n, generator=gen))
     yaw = 0.2 * torch.randn(n, generator=gen)
     vp = env.config.vehicle
-    ego = torch.stack((cx - vp.b * torch.cos(yaw), cy - vp.b * torch.sin(yaw), torch.zeros(n),
-                       25 * torch.rand(n, generator=gen), yaw), -1)
+    ego = EgoState(x=cx - vp.b * torch.cos(yaw), y=cy - vp.b * torch.sin(yaw), steer=torch.zeros(n),
+                   v=25 * torch.rand(n, generator=gen), yaw=yaw)
     hint = project_points(env._road, scen, cx[:, None], cy[:, None]).segment[:, 0]
-    ev = env._evaluate(scen, t, ego, hint, env._window_centre)
+    ev = env._evaluate(scen, t, ego, torch.zeros(n), hint, env._window_centre)
 
     # Collisions: every vehicle, every pair.
-    valid = rows_all[..., COL["valid"]] > 0.5
     hit = boxes_overlap(cx[:, None], cy[:, None], torch.cos(yaw)[:, None], torch.sin(yaw)[:, None],
                         torch.tensor(vp.length / 2), torch.tensor(vp.width / 2),
-                        *(rows_all[..., COL[k]] for k in ("x", "y", "cos", "sin", "half_length", "half_width")))
-    ref_hit = (hit & valid).any(-1)
+                        every.x, every.y, every.cos_yaw, every.sin_yaw, every.length / 2, every.width / 2)
+    ref_hit = (hit & every.valid).any(-1)
     assert ref_hit.float().mean() > 0.2
     assert (ev["collision"] == ref_hit).all()
 
     # Neighbours: the ego's lane, s and d as the env computed them.
-    lane_idx = torch.tensor([round(x * 3) for x in ev["ego"][:, 3].tolist()])
+    lane_idx = torch.tensor([round(x * 3) for x in ev["ego"][:, EGO_INDEX["lane_index"]].tolist()])
     ego_d = project_points(env._road, scen, cx[:, None], cy[:, None]).d[:, 0, 3]
-    ref = brute_force_neighbors(ev["s"], ego_d, ego[:, 3], lane_idx, vp.length, rows_all, env.config.sensor_range)
+    ref = brute_force_neighbors(ev["s"], ego_d, ego.v, lane_idx, vp.length, every, env.config.sensor_range)
     assert ref[..., 3].sum() > n  # many slots filled
     torch.testing.assert_close(ev["neighbors"], ref, atol=1e-5, rtol=1e-5)
     assert env._traffic.window < N  # the search looks at fewer vehicles than all

@@ -6,6 +6,9 @@ and its reference implementation ``vehiclemodels.vehicle_dynamics_ks``:
     x = [s_x, s_y, delta, v, psi]  # [m, m, rad, m/s, rad], reference point: rear axle
     u = [v_delta, a_long]          # [rad/s, m/s^2]
 
+The state is an :class:`~sadrl.envs.state.EgoState` whose fields ``x, y, steer, v, yaw`` are
+those five, in that order; the control a ``(..., 2)`` tensor, the environment's action.
+
 with the steering and acceleration constraints applied to ``u`` inside the right-hand side,
 exactly as the reference does, and the parameters of CommonRoad vehicle type 2 (BMW 320i).
 Every function is pure and works on any leading batch shape, on any device.
@@ -23,6 +26,8 @@ from dataclasses import dataclass
 
 import torch
 from torch import Tensor
+
+from sadrl.envs.state import EgoState
 
 __all__ = ["VehicleParams", "VEHICLE_TYPE_2", "constrain_controls", "ks_derivative", "rk4_step"]
 
@@ -82,11 +87,11 @@ VEHICLE_TYPE_2 = VehicleParams(
 )
 
 
-def constrain_controls(state: Tensor, control: Tensor, p: VehicleParams) -> Tensor:
+def constrain_controls(state: EgoState, control: Tensor, p: VehicleParams) -> Tensor:
     """Apply CommonRoad's steering and acceleration constraints.
 
     Args:
-        state: ``(..., 5)`` KS state.
+        state: KS state, fields ``(...)``.
         control: ``(..., 2)`` requested ``[v_delta, a_long]``.
         p: vehicle parameters.
 
@@ -94,7 +99,7 @@ def constrain_controls(state: Tensor, control: Tensor, p: VehicleParams) -> Tens
         ``(..., 2)`` the admissible controls (``steering_constraints`` and
         ``acceleration_constraints`` of ``vehiclemodels``, element-wise).
     """
-    delta, v = state[..., 2], state[..., 3]
+    delta, v = state.steer, state.v
     v_delta, acc = control[..., 0], control[..., 1]
     # Steering: no rate beyond the rate limits, none that pushes past the angle limits.
     blocked = ((delta <= p.steer_min) & (v_delta <= 0)) | ((delta >= p.steer_max) & (v_delta >= 0))
@@ -106,50 +111,56 @@ def constrain_controls(state: Tensor, control: Tensor, p: VehicleParams) -> Tens
     return torch.stack((v_delta, acc), dim=-1)
 
 
-def _forward_only(state: Tensor) -> Tensor:
+def _forward_only(state: EgoState) -> EgoState:
     """``state`` with its speed clamped at 0."""
-    return torch.cat((state[..., :3], state[..., 3:4].clamp_min(0.0), state[..., 4:]), dim=-1)
+    return state._replace(v=state.v.clamp_min(0.0))
 
 
-def ks_derivative(state: Tensor, control: Tensor, p: VehicleParams, allow_reverse: bool = True) -> Tensor:
+def _moved(state: EgoState, slope: EgoState, h: float | Tensor) -> EgoState:
+    """``state + h * slope``, field by field."""
+    return EgoState(*(f + h * df for f, df in zip(state, slope)))
+
+
+def ks_derivative(state: EgoState, control: Tensor, p: VehicleParams, allow_reverse: bool = True) -> EgoState:
     """Right-hand side of the KS model, ``vehicle_dynamics_ks`` batched.
 
     Args:
-        state: ``(..., 5)`` KS state.
+        state: KS state, fields ``(...)``.
         control: ``(..., 2)`` requested controls (constrained here, as the reference does).
         p: vehicle parameters.
         allow_reverse: False: a speed below 0 counts as 0 (the vehicle stands).
 
     Returns:
-        ``(..., 5)`` the state derivative.
+        The time derivative of each field (``x`` holds ``dx/dt`` [m/s], ``steer`` the
+        steering velocity [rad/s], ...).
     """
     if not allow_reverse:
         state = _forward_only(state)
     u = constrain_controls(state, control, p)
-    delta, v, psi = state[..., 2], state[..., 3], state[..., 4]
-    return torch.stack(
-        (v * torch.cos(psi), v * torch.sin(psi), u[..., 0], u[..., 1], v / p.wheelbase * torch.tan(delta)), dim=-1
-    )
+    v, psi = state.v, state.yaw
+    return EgoState(x=v * torch.cos(psi), y=v * torch.sin(psi), steer=u[..., 0], v=u[..., 1],
+                    yaw=v / p.wheelbase * torch.tan(state.steer))
 
 
-def rk4_step(state: Tensor, control: Tensor, dt: float | Tensor, p: VehicleParams,
-             allow_reverse: bool = True) -> Tensor:
+def rk4_step(state: EgoState, control: Tensor, dt: float | Tensor, p: VehicleParams,
+             allow_reverse: bool = True) -> EgoState:
     """One classical Runge-Kutta step of the KS model with the control held constant.
 
     Args:
-        state: ``(..., 5)`` KS state.
+        state: KS state, fields ``(...)``.
         control: ``(..., 2)`` requested controls.
-        dt: step size [s], a float or a tensor broadcastable to ``(..., 1)``.
+        dt: step size [s], a float or a tensor broadcastable to ``(...)``.
         p: vehicle parameters.
         allow_reverse: True: CommonRoad's ``p.v_min`` applies (the reference model). False: the
             speed stays at or above 0 in every stage and in the result (see the module's notes).
 
     Returns:
-        ``(..., 5)`` the state after ``dt``.
+        The state after ``dt``.
     """
     k1 = ks_derivative(state, control, p, allow_reverse)
-    k2 = ks_derivative(state + 0.5 * dt * k1, control, p, allow_reverse)
-    k3 = ks_derivative(state + 0.5 * dt * k2, control, p, allow_reverse)
-    k4 = ks_derivative(state + dt * k3, control, p, allow_reverse)
-    new = state + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    k2 = ks_derivative(_moved(state, k1, 0.5 * dt), control, p, allow_reverse)
+    k3 = ks_derivative(_moved(state, k2, 0.5 * dt), control, p, allow_reverse)
+    k4 = ks_derivative(_moved(state, k3, dt), control, p, allow_reverse)
+    slope = EgoState(*(a + 2.0 * b + 2.0 * c + d for a, b, c, d in zip(k1, k2, k3, k4)))
+    new = _moved(state, slope, dt / 6.0)
     return new if allow_reverse else _forward_only(new)

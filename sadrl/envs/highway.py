@@ -25,7 +25,8 @@ from sadrl.envs.dynamics import rk4_step
 from sadrl.envs.geometry import wrap_angle
 from sadrl.envs.metrics import Termination, collides, offroad, termination_code, termination_reward
 from sadrl.envs.road import Road, offsets_on_lanes, project_onto_lanes, project_points, track_lane_coordinates
-from sadrl.envs.traffic import COL, build_traffic_index, collision_candidates, lane_neighbors
+from sadrl.envs.state import EgoState, HighwayState
+from sadrl.envs.traffic import build_traffic_index, collision_candidates, lane_neighbors
 
 __all__ = ["HighwayEnv"]
 
@@ -81,7 +82,9 @@ class HighwayEnv(EnvBase):
         ``("observation", "ego")`` ``(12,)``, ``("observation", "neighbors")`` ``(6, 4)``,
         ``("observation", "goal")`` ``(2,)``: see :mod:`sadrl.envs.observation`.
         ``"termination"``: long :class:`~sadrl.envs.metrics.Termination` code (0 while running).
-        ``("state", ...)``: the simulator state (KS state, time step, scenario, ...).
+        ``("state", ...)``: the simulator state, :class:`~sadrl.envs.state.HighwayState`'s fields
+        (``("state", "ego", "x")`` ... ``("state", "ego", "yaw")``: the ego's KS state;
+        ``("state", "t")``, ``("state", "scenario")``, ...).
         ``"reward"``, ``"done"``, ``"terminated"``, ``"truncated"``: ``(1,)`` each. A time-out
         past the goal's time interval terminates; a time-out at the scenario's horizon with
         time left in the goal interval truncates.
@@ -142,9 +145,9 @@ class HighwayEnv(EnvBase):
         cx, cy = bank.ego_x, bank.ego_y
         init = project_points(self._road, scen, cx[:, None], cy[:, None])
         self._hint0 = init.segment[:, 0]  # (S, L)
-        self._ego0 = torch.stack(
-            (cx - b * torch.cos(bank.ego_yaw), cy - b * torch.sin(bank.ego_yaw), torch.zeros_like(cx), bank.ego_v,
-             bank.ego_yaw), dim=-1).to(torch.float32)
+        ego0 = EgoState(x=cx - b * torch.cos(bank.ego_yaw), y=cy - b * torch.sin(bank.ego_yaw),
+                        steer=torch.zeros_like(cx), v=bank.ego_v, yaw=bank.ego_yaw)
+        self._ego0 = EgoState(*(f.to(torch.float32) for f in ego0))  # fields (S,)
         # Segments examined each step around the last step's segment: enough for one step
         # of travel at top speed.
         travel = self.config.vehicle.v_max * float(bank.dt.max())
@@ -158,7 +161,8 @@ class HighwayEnv(EnvBase):
         self._weights = torch.tensor(
             [0.0, w.goal_reached, w.collision, w.timeout, w.standstill, w.offroad], device=self.device)
         # A reset only gathers: the observation at step 0 depends on the scenario alone.
-        ev = self._evaluate(scen, torch.zeros_like(scen), self._ego0, self._hint0, self._window_centre)
+        ev = self._evaluate(scen, torch.zeros_like(scen), self._ego0, torch.zeros_like(self._ego0.v), self._hint0,
+                            self._window_centre)
         self._obs0 = {k: ev[k] for k in ("ego", "neighbors", "goal", "hint", "s")}
 
     def _make_specs(self) -> None:
@@ -166,7 +170,7 @@ class HighwayEnv(EnvBase):
         vp = self.config.vehicle
         f32 = dict(dtype=torch.float32, device=self.device)
         state = Composite(
-            ego=Unbounded(shape=(*B, 5), **f32),
+            ego=Composite({k: Unbounded(shape=B, **f32) for k in EgoState._fields}, shape=B, device=self.device),
             accel=Unbounded(shape=B, **f32),
             still=Unbounded(shape=B, **f32),
             s=Unbounded(shape=B, **f32),
@@ -236,16 +240,18 @@ class HighwayEnv(EnvBase):
         return h % self.bank.batch_size[0]
 
     # ------------------------------------------------------------- simulation
-    def _evaluate(self, scen: Tensor, t: Tensor, ego: Tensor, hint: Tensor, window: Tensor) -> dict[str, Tensor]:
-        """Observation and events of KS state ``ego`` at step ``t``; all inputs ``(B, ...)``.
+    def _evaluate(self, scen: Tensor, t: Tensor, ego: EgoState, accel: Tensor, hint: Tensor,
+                  window: Tensor) -> dict[str, Tensor]:
+        """Observation and events of the ego in state ``ego`` at step ``t``; all inputs ``(B, ...)``.
 
-        ``hint`` ``(B, L)`` holds a segment of each lane near the ego; ``window`` the offsets
-        around it to search for the centre's closest segment.
+        ``accel`` ``(B,)`` is the last step's realised acceleration [m/s^2]; ``hint`` ``(B, L)``
+        holds a segment of each lane near the ego; ``window`` the offsets around it to search
+        for the centre's closest segment.
         """
         vp, bank, L = self.config.vehicle, self.bank, self.bank.num_lanes
-        psi, v = ego[:, 4], ego[:, 3]
+        psi, v = ego.yaw, ego.v
         cos, sin = torch.cos(psi), torch.sin(psi)
-        cx, cy = ego[:, 0] + vp.b * cos, ego[:, 1] + vp.b * sin
+        cx, cy = ego.x + vp.b * cos, ego.y + vp.b * sin
         centre = project_onto_lanes(self._road, scen, cx[:, None], cy[:, None], (hint[:, :, None] + window)[:, None])
         # Corners relative to the centre, (B, 4) each.
         ox = self._corner_along * cos[:, None] - self._corner_across * sin[:, None]
@@ -255,7 +261,7 @@ class HighwayEnv(EnvBase):
         lane = torch.where(c_ext, c_d.abs(), torch.inf).argmin(-1)  # (B,)
         ref = bank.ref_lane[scen][:, None]
         ego_s, ego_d = centre.s[:, 0].gather(1, ref)[:, 0], c_d.gather(1, ref)[:, 0]
-        lanes = torch.arange(L, device=ego.device)
+        lanes = torch.arange(L, device=v.device)
         exists = c_ext.float()
         left = exists.gather(1, (lane - 1).clamp_min(0)[:, None])[:, 0] * (lane > 0)
         right = exists.gather(1, (lane + 1).clamp_max(L - 1)[:, None])[:, 0] * (lane < L - 1)
@@ -270,14 +276,14 @@ class HighwayEnv(EnvBase):
         right_edge = (c_hw.gather(1, rm) + c_d.gather(1, rm))[:, 0]
         # Other vehicles at step t: the few that may touch the ego, and the lane neighbours.
         step_row = scen * self._T + t.clamp_max(self._T - 1)  # stepping past the end repeats the last step
-        cand = collision_candidates(self._traffic, step_row, ego_s)  # (B, 2K, F)
+        cand = collision_candidates(self._traffic, step_row, ego_s)  # fields (B, 2K)
         box = (cx[:, None], cy[:, None], cos[:, None], sin[:, None], 0.5 * vp.length, 0.5 * vp.width)
-        hit = collides(box, tuple(cand[..., COL[k]] for k in ("x", "y", "cos", "sin", "half_length", "half_width")),
-                       cand[..., COL["valid"]] > 0.5)
-        nb_rows, nb_present = lane_neighbors(self._traffic, step_row, ego_s, lane)
-        nb = ob.neighbor_features(nb_rows, nb_present, ego_s, ego_d, v, vp.length, self.config.sensor_range)
+        hit = collides(box, (cand.x, cand.y, cand.cos_yaw, cand.sin_yaw, 0.5 * cand.length, 0.5 * cand.width),
+                       cand.valid)
+        nb_veh, nb_present = lane_neighbors(self._traffic, step_row, ego_s, lane)
+        nb = ob.neighbor_features(nb_veh, nb_present, ego_s, ego_d, v, vp.length, self.config.sensor_range)
         # Goal.
-        time = t.to(ego.dtype) * bank.dt[scen]
+        time = t.to(v.dtype) * bank.dt[scen]
         g_s, g_t, g_v = bank.goal_s[scen], bank.goal_time[scen], bank.goal_speed[scen]
         in_goal = (
             (ego_s >= g_s[:, 0]) & (ego_s <= g_s[:, 1]) & (time >= g_t[:, 0]) & (time <= g_t[:, 1])
@@ -285,11 +291,11 @@ class HighwayEnv(EnvBase):
             & bank.goal_lanes[scen].gather(1, lane[:, None])[:, 0] & centre.on_lane[:, 0].gather(1, lane[:, None])[:, 0]
         )
         to_goal = torch.where(torch.isfinite(g_s[:, 0]), (g_s[:, 0] - ego_s).clamp_min(0), 0.0)
-        end = torch.minimum(g_t[:, 1], bank.horizon[scen].to(ego.dtype) * bank.dt[scen])
-        ego_obs = torch.stack((
-            v / ob.SPEED_SCALE, torch.zeros_like(v), ego[:, 2], lane.float() / max(L - 1, 1), left, right,
-            d_lane / ob.LATERAL_SCALE, head_err, left_edge / ob.EDGE_SCALE, right_edge / ob.EDGE_SCALE,
-            2.0 * hw_lane / ob.LATERAL_SCALE, curv_lane / ob.CURVATURE_SCALE), dim=-1)
+        end = torch.minimum(g_t[:, 1], bank.horizon[scen].to(v.dtype) * bank.dt[scen])
+        ego_obs = ob.encode_ego(ob.EgoReading(
+            speed=v, acceleration=accel, steering_angle=ego.steer, lane_index=lane, lane_left_exists=left,
+            lane_right_exists=right, lateral_offset=d_lane, heading_error=head_err, left_edge_distance=left_edge,
+            right_edge_distance=right_edge, lane_width=2.0 * hw_lane, lane_curvature=curv_lane), L)
         goal_obs = torch.stack((to_goal / ob.GOAL_DISTANCE_SCALE, (end - time) / ob.TIME_SCALE), dim=-1)
         return dict(
             ego=ego_obs, neighbors=nb, goal=goal_obs, hint=centre.segment[:, 0], s=ego_s,
@@ -297,19 +303,21 @@ class HighwayEnv(EnvBase):
             centre_error=d_lane.abs() / hw_lane, time=time,
         )
 
-    def _advance(self, scen: Tensor, t: Tensor, ego: Tensor, action: Tensor, still: Tensor, s_prev: Tensor,
-                 hint: Tensor) -> dict[str, Tensor]:
-        """One step of every sub-env: dynamics, observation, termination and reward."""
-        cfg, bank = self.config, self.bank
+    def _advance(self, state: HighwayState, action: Tensor) -> tuple[HighwayState, dict[str, Tensor]]:
+        """One step of every sub-env: dynamics, observation, termination and reward.
+
+        Returns the state after the step and the step's outputs (observation, termination
+        code, reward, flags).
+        """
+        cfg, bank, scen = self.config, self.bank, state.scenario
         spec = self.action_spec.space
         action = torch.maximum(torch.minimum(action, spec.high), spec.low)
         dt = bank.dt[scen]
-        new = rk4_step(ego, action, dt[:, None], cfg.vehicle, allow_reverse=cfg.allow_reverse)
-        t = t + 1
-        ev = self._evaluate(scen, t, new, hint, self._window_centre)
-        accel = (new[:, 3] - ego[:, 3]) / dt
-        ev["ego"] = torch.cat((ev["ego"][:, :1], (accel / ob.ACCEL_SCALE)[:, None], ev["ego"][:, 2:]), dim=-1)
-        still = torch.where(new[:, 3] < cfg.standstill_speed, still + dt, 0.0)
+        new = rk4_step(state.ego, action, dt, cfg.vehicle, allow_reverse=cfg.allow_reverse)
+        t = state.t + 1
+        accel = (new.v - state.ego.v) / dt
+        ev = self._evaluate(scen, t, new, accel, state.hint, self._window_centre)
+        still = torch.where(new.v < cfg.standstill_speed, state.still + dt, 0.0)
         past_goal_time = ev["time"] > bank.goal_time[scen][:, 1]
         timeout = (t >= bank.horizon[scen]) | past_goal_time
         code = termination_code(
@@ -317,29 +325,26 @@ class HighwayEnv(EnvBase):
         # A time-out truncates unless the goal's time interval is over (then the task failed).
         truncated = (code == int(Termination.TIMEOUT)) & ~past_goal_time
         terminated = (code != int(Termination.RUNNING)) & ~truncated
-        reward = termination_reward(code, self._weights) + cfg.reward.progress * (ev["s"] - s_prev)
+        reward = termination_reward(code, self._weights) + cfg.reward.progress * (ev["s"] - state.s)
         reward = reward + cfg.reward.lane_centre * ev["centre_error"]
-        return dict(ego=new, t=t, accel=accel, still=still, code=code, reward=reward, terminated=terminated,
-                    truncated=truncated, obs_ego=ev["ego"], neighbors=ev["neighbors"], goal=ev["goal"],
-                    s=ev["s"], hint=ev["hint"])
+        after = HighwayState(ego=new, accel=accel, still=still, s=ev["s"], t=t, scenario=scen, hint=ev["hint"])
+        return after, dict(code=code, reward=reward, terminated=terminated, truncated=truncated,
+                           ego=ev["ego"], neighbors=ev["neighbors"], goal=ev["goal"])
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        st = tensordict["state"]
         action = tensordict["action"]
         if torch.isnan(action).any():
             bad = torch.isnan(action).any(-1).nonzero()[:, 0].tolist()
             if self.config.invalid_action == "raise":
                 raise ValueError(f"HighwayEnv: NaN in 'action' of sub-env(s) {bad[:10]}")
             action = torch.nan_to_num(action, nan=0.0)
-        scen = st["scenario"]
-        out = self._core(scen, st["t"], st["ego"], action, st["still"], st["s"], st["hint"])
+        state, out = self._core(HighwayState.from_tensordict(tensordict["state"]), action)
         terminated, truncated = out["terminated"], out["truncated"]
         return TensorDict(
             {
-                "observation": {"ego": out["obs_ego"], "neighbors": out["neighbors"], "goal": out["goal"]},
+                "observation": {"ego": out["ego"], "neighbors": out["neighbors"], "goal": out["goal"]},
                 "termination": out["code"],
-                "state": {"ego": out["ego"], "accel": out["accel"], "still": out["still"], "s": out["s"],
-                          "t": out["t"], "scenario": scen, "hint": out["hint"]},
+                "state": state.to_dict(),
                 "reward": out["reward"][:, None],
                 "done": (terminated | truncated)[:, None],
                 "terminated": terminated[:, None],
@@ -369,9 +374,10 @@ class HighwayEnv(EnvBase):
                 "observation": {"ego": fill(obs0["ego"][scen]), "neighbors": fill(obs0["neighbors"][scen]),
                                 "goal": fill(obs0["goal"][scen])},
                 "termination": torch.zeros(B, dtype=torch.long, device=dev),
-                "state": {"ego": fill(self._ego0[scen]), "accel": zero, "still": zero.clone(),
-                          "s": fill(obs0["s"][scen]), "t": torch.zeros(B, dtype=torch.long, device=dev),
-                          "scenario": fill(scen), "hint": fill(obs0["hint"][scen])},
+                "state": HighwayState(
+                    ego=EgoState(*(fill(f[scen]) for f in self._ego0)), accel=zero, still=zero.clone(),
+                    s=fill(obs0["s"][scen]), t=torch.zeros(B, dtype=torch.long, device=dev), scenario=fill(scen),
+                    hint=fill(obs0["hint"][scen])).to_dict(),
                 "done": flag, "terminated": flag.clone(), "truncated": flag.clone(),
             },
             batch_size=self.batch_size, device=dev,

@@ -1,4 +1,4 @@
-"""Other vehicles, indexed for the step: a feature table and, per step, orderings along the road.
+"""Other vehicles, indexed for the step: their named states and, per step, orderings along the road.
 
 Other vehicles replay their recordings, so everything about them is computed once from the
 bank: their lane coordinates and, for every scenario and step, their order along the road
@@ -15,11 +15,9 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-__all__ = ["FIELDS", "TrafficIndex", "build_traffic_index", "vehicle_rows", "collision_candidates", "lane_neighbors"]
+from sadrl.envs.state import TrafficState
 
-#: Columns of :attr:`TrafficIndex.rows`.
-FIELDS = ("x", "y", "cos", "sin", "half_length", "half_width", "v", "valid", "s", "d", "lane", "length")
-COL = {name: i for i, name in enumerate(FIELDS)}
+__all__ = ["TrafficIndex", "build_traffic_index", "vehicle_states", "collision_candidates", "lane_neighbors"]
 
 
 @dataclass(frozen=True)
@@ -27,7 +25,9 @@ class TrafficIndex:
     """The other vehicles of a bank, for gathers; ``S`` scenarios, ``T`` steps, ``N`` vehicles.
 
     Attributes:
-        rows: ``(S * T * N, F)`` float32 features (:data:`FIELDS`), row ``(s * T + t) * N + n``.
+        vehicles: every vehicle at every step, each field ``(S * T * N,)`` (float32, ``valid``
+            bool, ``lane`` long); vehicle ``n`` of scenario ``s`` at step ``t`` is entry
+            ``(s * T + t) * N + n``.
         s_sorted: ``(S * T, N)`` ``s`` of the vehicles present at each step in increasing
             order, ``inf`` after the last present one.
         order: ``(S * T, N)`` long, the vehicle of each entry of ``s_sorted``.
@@ -38,7 +38,7 @@ class TrafficIndex:
         N, T, L: sizes.
     """
 
-    rows: Tensor
+    vehicles: TrafficState
     s_sorted: Tensor
     order: Tensor
     lane_s: Tensor
@@ -71,10 +71,15 @@ def build_traffic_index(
         ego_radius: half the ego's diagonal [m].
     """
     S, N, T = x.shape
-    L_, W_ = length[..., None].expand(S, N, T), width[..., None].expand(S, N, T)
-    feats = [x, y, torch.cos(yaw), torch.sin(yaw), 0.5 * L_, 0.5 * W_, v, valid.to(x.dtype), s, d, lane.to(x.dtype), L_]
-    # Layout (S, T, N, F): the vehicles of one scenario at one step are contiguous.
-    rows = torch.stack(feats, dim=-1).transpose(1, 2).to(torch.float32).reshape(S * T * N, len(FIELDS)).contiguous()
+
+    def flat(f: Tensor, dtype: torch.dtype = torch.float32) -> Tensor:
+        # Layout (S, T, N): the vehicles of one scenario at one step are contiguous.
+        return f.expand(S, N, T).transpose(1, 2).to(dtype).reshape(S * T * N).contiguous()
+
+    vehicles = TrafficState(
+        x=flat(x), y=flat(y), cos_yaw=flat(torch.cos(yaw)), sin_yaw=flat(torch.sin(yaw)), v=flat(v),
+        length=flat(length[..., None]), width=flat(width[..., None]), valid=flat(valid, torch.bool),
+        s=flat(s), d=flat(d), lane=flat(lane, torch.long))
     s_t, valid_t, lane_t = s.transpose(1, 2), valid.transpose(1, 2), lane.transpose(1, 2)  # (S, T, N)
     s_sorted, order = _sorted(s_t, valid_t)
     # Two boxes touch only if their centres are within the sum of their half diagonals;
@@ -89,7 +94,7 @@ def build_traffic_index(
     lane_order = torch.stack([p[1] for p in per_lane], dim=2)
     M = max(1, int(torch.isfinite(lane_s).sum(-1).max()))
     return TrafficIndex(
-        rows=rows, s_sorted=s_sorted.reshape(S * T, N).float().contiguous(),
+        vehicles=vehicles, s_sorted=s_sorted.reshape(S * T, N).float().contiguous(),
         order=order.reshape(S * T, N).contiguous(),
         lane_s=lane_s[..., :M].reshape(S * T * num_lanes, M).float().contiguous(),
         lane_order=lane_order[..., :M].reshape(S * T * num_lanes, M).contiguous(),
@@ -97,16 +102,17 @@ def build_traffic_index(
     )
 
 
-def vehicle_rows(index: TrafficIndex, step_row: Tensor, vehicle: Tensor) -> Tensor:
-    """Feature rows of vehicles ``(B, K)`` at the scenario steps ``step_row = s * T + t`` ``(B,)``."""
-    return index.rows[step_row[:, None] * index.N + vehicle]
+def vehicle_states(index: TrafficIndex, step_row: Tensor, vehicle: Tensor) -> TrafficState:
+    """States of vehicles ``(B, K)`` at the scenario steps ``step_row = s * T + t`` ``(B,)``, fields ``(B, K)``."""
+    entry = step_row[:, None] * index.N + vehicle
+    return TrafficState(*(f[entry] for f in index.vehicles))
 
 
-def collision_candidates(index: TrafficIndex, step_row: Tensor, ego_s: Tensor) -> Tensor:
+def collision_candidates(index: TrafficIndex, step_row: Tensor, ego_s: Tensor) -> TrafficState:
     """Vehicles that may touch the ego: ``2 K`` around its place in the order along the road.
 
     Returns:
-        ``(B, 2 K)`` rows of features (absent candidates have ``valid = 0``).
+        Their states, fields ``(B, 2 K)`` (absent candidates have ``valid`` False).
     """
     K, N = index.window, index.N
     s_row = index.s_sorted[step_row]  # (B, N)
@@ -115,19 +121,19 @@ def collision_candidates(index: TrafficIndex, step_row: Tensor, ego_s: Tensor) -
     inside = (pos >= 0) & (pos < N)
     pos = pos.clamp(0, N - 1)
     present = inside & torch.isfinite(s_row.gather(1, pos))
-    rows = vehicle_rows(index, step_row, index.order[step_row].gather(1, pos))
-    valid = rows[..., COL["valid"]] * present
-    return torch.cat((rows[..., : COL["valid"]], valid[..., None], rows[..., COL["valid"] + 1 :]), dim=-1)
+    cand = vehicle_states(index, step_row, index.order[step_row].gather(1, pos))
+    return cand._replace(valid=cand.valid & present)
 
 
-def lane_neighbors(index: TrafficIndex, step_row: Tensor, ego_s: Tensor, ego_lane: Tensor) -> tuple[Tensor, Tensor]:
+def lane_neighbors(index: TrafficIndex, step_row: Tensor, ego_s: Tensor,
+                   ego_lane: Tensor) -> tuple[TrafficState, Tensor]:
     """Lead and follower in the left, own and right lane (see ``NEIGHBOR_SLOTS``).
 
     The lead of a lane is the first vehicle in it with ``s >= s_ego``, the follower the last
     with ``s < s_ego``.
 
     Returns:
-        ``(rows, present)``: ``(B, 6, F)`` features and ``(B, 6)`` bool.
+        ``(vehicles, present)``: their states, fields ``(B, 6)``, and ``(B, 6)`` bool.
     """
     L, M = index.L, index.lane_s.shape[1]
     lanes = ego_lane[:, None] + torch.arange(-1, 2, device=ego_s.device)  # (B, 3)
@@ -140,4 +146,4 @@ def lane_neighbors(index: TrafficIndex, step_row: Tensor, ego_s: Tensor, ego_lan
     pos = pos.clamp(0, M - 1)
     present = ok & torch.isfinite(s_rows.gather(2, pos))
     vehicle = index.lane_order[r].gather(2, pos).reshape(-1, 6)
-    return vehicle_rows(index, step_row, vehicle), present.reshape(-1, 6)
+    return vehicle_states(index, step_row, vehicle), present.reshape(-1, 6)

@@ -24,10 +24,6 @@ from sadrl.modules.shield import safest_allowed
 
 __all__ = ["ConstantOption", "maintain_policy", "RandomOption", "Sampled", "untrained_actor", "RuleConfig", "RuleBasedDriver", "rule_based_option"]
 
-_EGO = {name: i for i, name in enumerate(ob.EGO_FEATURES)}
-_SLOT = {name: i for i, name in enumerate(ob.NEIGHBOR_SLOTS)}
-_NB = {name: i for i, name in enumerate(ob.NEIGHBOR_FEATURES)}
-
 
 def _batch(td: TensorDictBase) -> tuple[torch.Size, torch.device]:
     ego = td.get(("observation", "ego"))
@@ -150,11 +146,10 @@ def rule_based_option(ego: Tensor, neighbors: Tensor, mask: Tensor | None, senso
     Returns:
         ``(B,)`` long options.
     """
-    v = ego[:, _EGO["speed"]] * ob.SPEED_SCALE
-    gap = neighbors[..., _NB["gap"]] * sensor_range
-    rel = neighbors[..., _NB["relative_speed"]] * ob.SPEED_SCALE
-    present = neighbors[..., _NB["present"]] > 0.5
-    lead = _SLOT["lead"]
+    v = ob.decode_ego(ego).speed
+    nb = ob.decode_neighbors(neighbors, sensor_range)
+    gap, rel, present = nb.gap, nb.relative_speed, nb.present
+    lead = ob.SLOT_INDEX["lead"]
     g, closing, has = gap[:, lead], -rel[:, lead], present[:, lead]
     room = (g - cfg.standstill_gap).clamp_min(0.1)
     need = torch.where(has & (closing > 0), closing * closing / (2 * room), 0.0)  # [m/s^2]
@@ -168,7 +163,7 @@ def rule_based_option(ego: Tensor, neighbors: Tensor, mask: Tensor | None, senso
     own_lead_v = torch.where(has, v + rel[:, lead], torch.inf)
     lat = torch.full_like(lon, KEEP_LANE)
     for side, part in (("right", CHANGE_RIGHT), ("left", CHANGE_LEFT)):  # left last: it wins
-        slot = _SLOT[f"{side}_lead"]
+        slot = ob.SLOT_INDEX[f"{side}_lead"]
         faster = ~present[:, slot] | (v + rel[:, slot] > own_lead_v + cfg.faster_by)
         allowed = torch.ones_like(held_up) if mask is None else mask[:, part * len(LONGITUDINAL):
                                                                        (part + 1) * len(LONGITUDINAL)].any(-1)

@@ -41,7 +41,6 @@ PILOT_STATE = (
     "elapsed",  # float: time since the lane change started [s]
     "offset0",  # float: lateral offset from the target lane's centre at the start [m], positive left
 )
-_EGO = {name: i for i, name in enumerate(ob.EGO_FEATURES)}
 STOP_DISTANCE = 1.0  # [m]
 
 
@@ -88,21 +87,6 @@ def lane_change_rate(v: Tensor, options: OptionConfig) -> tuple[Tensor, Tensor, 
     return rate, per_speed, rate_dv
 
 
-def _lane_frame(ego: Tensor, num_lanes: int) -> dict[str, Tensor]:
-    """Quantities the pilot reads from ``("observation", "ego")`` ``(B, F)``, unscaled."""
-    return dict(
-        v=ego[:, _EGO["speed"]] * ob.SPEED_SCALE,
-        delta=ego[:, _EGO["steering_angle"]],
-        lane=(ego[:, _EGO["lane_index"]] * max(num_lanes - 1, 1)).round().long(),
-        left=ego[:, _EGO["lane_left_exists"]] > 0.5,
-        right=ego[:, _EGO["lane_right_exists"]] > 0.5,
-        d=ego[:, _EGO["lateral_offset"]] * ob.LATERAL_SCALE,
-        heading=ego[:, _EGO["heading_error"]],
-        width=ego[:, _EGO["lane_width"]] * ob.LATERAL_SCALE,
-        curvature=ego[:, _EGO["lane_curvature"]] * ob.CURVATURE_SCALE,
-    )
-
-
 def pilot_step(
     option: Tensor, ego: Tensor, state: dict[str, Tensor], num_lanes: int, dt: float,
     vehicle: VehicleParams = VEHICLE_TYPE_2, options: OptionConfig = OptionConfig(),
@@ -122,27 +106,28 @@ def pilot_step(
         ``(control, new_state)``: ``(B, 2)`` ``[steering velocity, acceleration]`` within the
         vehicle's limits, and the state after the step.
     """
-    f = _lane_frame(ego, num_lanes)
+    f = ob.decode_ego(ego, num_lanes)
+    lane, d, width = f.lane_index, f.lateral_offset, f.lane_width
     lat, lon = split_option(option.reshape(-1))
     direction, target, elapsed, offset0 = (state[k] for k in PILOT_STATE)
     # Start a lane change where none runs and the target lane exists.
     want = torch.where(lat == CHANGE_LEFT, 1, torch.where(lat == CHANGE_RIGHT, -1, 0))
-    possible = torch.where(want > 0, f["left"], f["right"]) & (lat != KEEP_LANE)
+    possible = torch.where(want > 0, f.lane_left_exists, f.lane_right_exists) & (lat != KEEP_LANE)
     start = (direction == 0) & possible
     direction = torch.where(start, want, direction)
-    target = torch.where(start, f["lane"] - want, target)
+    target = torch.where(start, lane - want, target)
     elapsed = torch.where(start, 0.0, elapsed)
-    offset0 = torch.where(start, f["d"] + (target - f["lane"]).to(f["d"].dtype) * f["width"], offset0)
+    offset0 = torch.where(start, d + (target - lane).to(d.dtype) * width, offset0)
     active = direction != 0
     # Longitudinal: the part's acceleration within the engine's and the speed's limits.
-    speed = f["v"]
+    speed = f.speed
     accel = torch.tensor(options.accelerations, dtype=speed.dtype, device=speed.device)[lon]
     a_hi = torch.minimum(vehicle.a_max * (vehicle.v_switch / speed.clamp_min(1e-3)).clamp_max(1.0),
                          (vehicle.v_max - speed) / dt).clamp_min(0.0)
     a_lo = torch.maximum(torch.full_like(speed, -vehicle.a_max), -speed.clamp_min(0.0) / dt)
     accel = torch.minimum(torch.maximum(accel, a_lo), a_hi)
     # Lateral error from the reference: the target lane's centre, or the own lane's.
-    e = torch.where(active, f["d"] + (target - f["lane"]).to(f["d"].dtype) * f["width"], f["d"])
+    e = torch.where(active, d + (target - lane).to(d.dtype) * width, d)
     T = options.lane_change_duration
     # The profile runs at ``rate`` profile seconds per second (``elapsed`` is the profile's
     # time); the feed-forward looks ahead by the steering servo's lag.
@@ -164,21 +149,21 @@ def pilot_step(
     z = options.lateral_damping
     # The observed offset is the box centre's, ``b`` ahead of the rear axle: it also moves
     # sideways as the car yaws.
-    yaw_rate = f["v"] * torch.tan(f["delta"]) / vehicle.wheelbase
-    de = f["v"] * torch.sin(f["heading"]) + vehicle.b * yaw_rate * torch.cos(f["heading"])
+    yaw_rate = f.speed * torch.tan(f.steering_angle) / vehicle.wheelbase
+    de = f.speed * torch.sin(f.heading_error) + vehicle.b * yaw_rate * torch.cos(f.heading_error)
     dde = dde_ref + 2 * z * w * (de_ref - de) + w * w * (e_ref - e)
-    v = f["v"].clamp_min(1e-3)
-    kappa = f["curvature"] + dde / (v * v * torch.cos(f["heading"]).clamp_min(0.5))
+    v = f.speed.clamp_min(1e-3)
+    kappa = f.lane_curvature + dde / (v * v * torch.cos(f.heading_error).clamp_min(0.5))
     # Braking to a stop within d = v^2 / 2|a|: the heading error's gain is at least 1/d per
     # metre (1/STOP_DISTANCE at most), so that the heading is aligned when the car stops.
     gain = 2 * z * options.lateral_frequency / v.clamp_min(options.lateral_speed)
     stop_gain = 1 / torch.maximum(v * v / (2 * accel.abs()).clamp_min(1e-6), torch.full_like(v, STOP_DISTANCE))
     extra = torch.where(accel < 0, (stop_gain - gain).clamp_min(0.0), 0.0)
-    kappa = kappa + extra * (heading_ref - f["heading"])
+    kappa = kappa + extra * (heading_ref - f.heading_error)
     delta_des = torch.atan(vehicle.wheelbase * kappa).clamp(vehicle.steer_min, vehicle.steer_max)
-    steer = (delta_des - f["delta"]) / max(options.steering_time_constant, dt)
-    steer = torch.minimum(torch.maximum(steer, (vehicle.steer_min - f["delta"]) / dt),
-                          (vehicle.steer_max - f["delta"]) / dt)
+    steer = (delta_des - f.steering_angle) / max(options.steering_time_constant, dt)
+    steer = torch.minimum(torch.maximum(steer, (vehicle.steer_min - f.steering_angle) / dt),
+                          (vehicle.steer_max - f.steering_angle) / dt)
     steer = steer.clamp(vehicle.steer_rate_min, vehicle.steer_rate_max)
     # The lane change ends when its profile's time is up.
     elapsed = torch.where(active, elapsed + dt * rate, 0.0)
@@ -194,16 +179,17 @@ def abort_lane_change(ego: Tensor, state: dict[str, Tensor], num_lanes: int, abo
     The return is a lane change of its own (a fresh profile from the current position); it
     is committed like any other.
     """
-    f = _lane_frame(ego, num_lanes)
+    f = ob.decode_ego(ego, num_lanes)
     direction, target = state["direction"], state["target"]
     abort = abort & (direction != 0)
     origin = target + direction  # a change to the left went from lane target + 1
-    back = origin - f["lane"]
+    back = origin - f.lane_index
     return dict(
         direction=torch.where(abort, -direction, direction),
         target=torch.where(abort, origin, target),
         elapsed=torch.where(abort, 0.0, state["elapsed"]),
-        offset0=torch.where(abort, f["d"] - back.to(f["d"].dtype) * f["width"], state["offset0"]),
+        offset0=torch.where(abort, f.lateral_offset - back.to(f.lateral_offset.dtype) * f.lane_width,
+                            state["offset0"]),
     )
 
 

@@ -32,14 +32,11 @@ from torchrl.envs import Transform
 
 from sadrl.envs import observation as ob
 from sadrl.envs.dynamics import VEHICLE_TYPE_2
+from sadrl.envs.metrics import first_contact_batch_last, time_to_collision
 from sadrl.modules.options import CHANGE_LEFT, CHANGE_RIGHT, KEEP_LANE, LONGITUDINAL, NUM_OPTIONS, OptionConfig
 from sadrl.modules.pilot import PILOT_STATE, Pilot, abort_lane_change, lane_change_rate, smooth_step
 
-__all__ = ["ShieldConfig", "first_contact", "crossing_times", "lane_change_safe", "option_mask", "safest_allowed", "Shield"]
-
-_EGO = {name: i for i, name in enumerate(ob.EGO_FEATURES)}
-_SLOT = {name: i for i, name in enumerate(ob.NEIGHBOR_SLOTS)}
-_NB = {name: i for i, name in enumerate(ob.NEIGHBOR_FEATURES)}
+__all__ = ["ShieldConfig", "crossing_times", "lane_change_safe", "option_mask", "safest_allowed", "Shield"]
 
 
 @dataclass(frozen=True)
@@ -66,68 +63,6 @@ class ShieldConfig:
         for name in ("min_gap", "min_ttc", "horizon"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"ShieldConfig.{name}: must be positive, got {getattr(self, name)}")
-
-
-def _first_root(c0: Tensor, c1: Tensor, c2: Tensor, lo: Tensor, hi: Tensor) -> Tensor:
-    """First ``t`` in ``[lo, hi]`` with ``c0 + c1 t + c2 t^2 <= 0`` (``inf`` if none); all broadcast."""
-    g_lo = c0 + lo * (c1 + c2 * lo)
-    disc = c1 * c1 - 4 * c2 * c0
-    root = disc.clamp_min(0).sqrt()
-    quad = c2.abs() > 1e-9
-    den = torch.where(quad, 2 * c2, 1.0)
-    r1, r2 = (-c1 - root) / den, (-c1 + root) / den
-    lin = torch.where(c1 < 0, -c0 / torch.where(c1 < 0, c1, -1.0), torch.inf)
-    r_lo, r_hi = torch.minimum(r1, r2), torch.maximum(r1, r2)
-    quad_root = torch.where(disc >= 0, torch.where(r_lo > lo, r_lo, torch.where(r_hi > lo, r_hi, torch.inf)), torch.inf)
-    t = torch.where(quad, quad_root, torch.where(lin > lo, lin, torch.inf))
-    t = torch.where(g_lo <= 0, lo, t)
-    return torch.where((t <= hi) & (lo <= hi), t, torch.inf)
-
-
-def first_contact(gap: Tensor, rel_speed: Tensor, present: Tensor, behind: Tensor, ego_v: Tensor, accel: Tensor,
-                  lo: Tensor | float, hi: float) -> Tensor:
-    """First time in ``[lo, hi]`` at which a vehicle at constant speed and the ego meet.
-
-    The ego drives with a constant acceleration until its speed reaches 0 and then stands;
-    the gap is a quadratic in time before the stop and linear after it, so the time is exact.
-
-    Args:
-        gap: ``(B, M)`` bumper-to-bumper gaps along the road [m].
-        rel_speed: ``(B, M)`` the vehicles' speed minus the ego's [m/s].
-        present: ``(B, M)`` bool.
-        behind: ``(M,)`` bool, the vehicle is behind the ego (else ahead).
-        ego_v: ``(B,)`` ego speed [m/s].
-        accel: ``(A,)`` ego accelerations [m/s^2].
-        lo: start of the window [s], a float or ``(B,)``.
-        hi: end of the window [s].
-
-    Returns:
-        ``(B, A, M)`` time of first contact [s], ``inf`` where none in the window.
-    """
-    lo = torch.as_tensor(lo, dtype=gap.dtype, device=gap.device)
-    return _first_contact_t(gap.t(), rel_speed.t(), present.t(), behind, ego_v, accel, lo, hi).permute(2, 0, 1)
-
-
-def _first_contact_t(gap: Tensor, rel: Tensor, present: Tensor, behind: Tensor, v0: Tensor, accel: Tensor,
-                     lo: Tensor, hi: float) -> Tensor:
-    """:func:`first_contact` with the batch last: ``(M, B)`` in, ``(A, M, B)`` out.
-
-    The batch as the innermost dim keeps every broadcast on the outer dims, which compiled
-    CPU code vectorizes.
-    """
-    a = accel[:, None, None]  # (A, 1, 1)
-    sign = torch.where(behind, -1.0, 1.0).to(gap.dtype)[None, :, None]  # (1, M, 1)
-    g0, r = gap[None], rel[None]  # (1, M, B)
-    lo = lo.reshape(1, 1, -1) if lo.ndim else lo
-    # Gap(t) = g0 + sign * (r t - a t^2 / 2) until the ego stops at t_s ...
-    stop = torch.where(a < 0, v0 / (-a).clamp_min(1e-6), torch.inf)  # (A, 1, B)
-    first = _first_root(g0, sign * r, -0.5 * sign * a, lo, stop.clamp_max(hi))
-    # ... then g0 + sign * ((r + v0) t - v0 t_s / 2): the other vehicle moves on alone.
-    after = _first_root(g0 - sign * 0.5 * v0 * stop.clamp_max(1e6), sign * (r + v0), torch.zeros_like(g0),
-                        torch.maximum(stop, lo), torch.full_like(stop, hi))
-    after = torch.where(torch.isfinite(stop), after, torch.inf)
-    t = torch.where(torch.isfinite(first), first, after)
-    return torch.where(present[None], t, torch.inf)
 
 
 def crossing_times(lane_width: Tensor, ego_width: float, duration: float) -> tuple[Tensor, Tensor]:
@@ -164,8 +99,7 @@ def lane_change_safe(gap: Tensor, rel_speed: Tensor, present: Tensor, cfg: Shiel
     Returns:
         ``(B,)`` bool.
     """
-    closing = torch.stack((-rel_speed[:, 0], rel_speed[:, 1]), dim=-1)  # > 0: the gap shrinks
-    ttc = torch.where(closing > 0, gap / closing.clamp_min(1e-6), torch.inf)
+    ttc = time_to_collision(gap, torch.stack((-rel_speed[:, 0], rel_speed[:, 1]), dim=-1))
     ok = ((gap >= cfg.min_gap) & (ttc >= cfg.min_ttc)) | ~present
     return ok[:, 0] & ok[:, 1]
 
@@ -210,19 +144,19 @@ def _option_mask_core(ego: Tensor, neighbors: Tensor, direction: Tensor, target:
     """
     dev, dt_ = ego.device, ego.dtype
     n_lon = len(LONGITUDINAL)
-    e = ego.t()  # (F, B)
-    nb = neighbors.permute(2, 1, 0)  # (4, 6, B)
-    v = e[_EGO["speed"]] * ob.SPEED_SCALE
-    lane = (e[_EGO["lane_index"]] * max(num_lanes - 1, 1)).round()
-    gap, rel = nb[_NB["gap"]] * sensor_range, nb[_NB["relative_speed"]] * ob.SPEED_SCALE  # (6, B)
-    present = nb[_NB["present"]] > 0.5
+    e = ob.decode_ego(ego, num_lanes)  # fields (B,)
+    nb = ob.decode_neighbors(neighbors, sensor_range)
+    v, lane = e.speed, e.lane_index
+    gap, rel, present = nb.gap.t(), nb.relative_speed.t(), nb.present.t()  # (6, B)
     accel = torch.tensor(options.accelerations, device=dev, dtype=dt_)
     behind = torch.tensor([name.endswith("follower") for name in ob.NEIGHBOR_SLOTS], device=dev)
     # Lateral admissibility: room in the lane beside (lead and follower, in slot order).
     side_ok = {}
-    for k, lat, exists in ((0, CHANGE_LEFT, "lane_left_exists"), (4, CHANGE_RIGHT, "lane_right_exists")):
-        room = lane_change_safe(gap[k:k + 2].t(), rel[k:k + 2].t(), present[k:k + 2].t(), cfg)
-        side_ok[lat] = room & (e[_EGO[exists]] > 0.5)
+    for slot, lat, exists in (("left_lead", CHANGE_LEFT, e.lane_left_exists),
+                              ("right_lead", CHANGE_RIGHT, e.lane_right_exists)):
+        k = ob.SLOT_INDEX[slot]  # the lead, then the follower of that lane
+        room = lane_change_safe(nb.gap[:, k:k + 2], nb.relative_speed[:, k:k + 2], nb.present[:, k:k + 2], cfg)
+        side_ok[lat] = room & exists
     active = direction != 0
     crossed = active & (lane == target)
     # A running change towards an unsafe lane that the ego has not entered yet is aborted.
@@ -238,7 +172,7 @@ def _option_mask_core(ego: Tensor, neighbors: Tensor, direction: Tensor, target:
     # When each option meets each vehicle it watches. First contacts over the whole horizon
     # give those within "until u" windows; "from l" windows (the target lane, from when the
     # body enters it) need a second pass.
-    enter, leave = crossing_times(e[_EGO["lane_width"]] * ob.LATERAL_SCALE, ego_width, options.lane_change_duration)
+    enter, leave = crossing_times(e.lane_width, ego_width, options.lane_change_duration)
     # The profile runs slower at low speed (never faster than in time): the body enters the
     # target lane no earlier than the profile's time says, and leaves its own lane no later
     # than at the rate of the slowest speed in the horizon (per longitudinal part).
@@ -246,13 +180,13 @@ def _option_mask_core(ego: Tensor, neighbors: Tensor, direction: Tensor, target:
     slowest_rate = lane_change_rate(slowest, options)[0].clamp_min(1e-6)
     until_t = torch.where(active, leave - elapsed, leave) / slowest_rate  # (4, B)
     # Once crossed, a body that is already out of the lane it came from stays out.
-    d = e[_EGO["lateral_offset"]] * ob.LATERAL_SCALE
-    out = crossed & (torch.where(direction > 0, -d, d) + 0.5 * ego_width <= 0.5 * e[_EGO["lane_width"]] * ob.LATERAL_SCALE)
+    d = e.lateral_offset
+    out = crossed & (torch.where(direction > 0, -d, d) + 0.5 * ego_width <= 0.5 * e.lane_width)
     until_t = torch.where(out, 0.0, until_t)[:, None]  # (4, 1, B)
     from_t = torch.where(active, enter - elapsed, enter).clamp_min(0.0)
-    first_all = _first_contact_t(gap, rel, present, behind, v, accel, torch.zeros((), dtype=dt_, device=dev),
-                                 cfg.horizon)  # (4, 6, B)
-    first_from = _first_contact_t(gap, rel, present, behind, v, accel, from_t, cfg.horizon)
+    zero = torch.zeros((), dtype=dt_, device=dev)
+    first_all = first_contact_batch_last(gap, rel, present, behind, v, accel, zero, cfg.horizon)  # (4, 6, B)
+    first_from = first_contact_batch_last(gap, rel, present, behind, v, accel, from_t, cfg.horizon)
     first_until = torch.where(first_all <= until_t, first_all, torch.inf)
     # Slots in NEIGHBOR_SLOTS order: left lead, left follower, lead, follower, right lead, right follower.
     pair = lambda f, k: torch.minimum(f[:, 2 * k], f[:, 2 * k + 1])  # noqa: E731  (4, 6, B) -> (4, B) of lane k
