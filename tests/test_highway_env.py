@@ -285,7 +285,8 @@ def test_state_is_named_and_starts_at_the_scenarios_ego(traffic):
     torch.testing.assert_close(ego.v, traffic.ego_v[scen].float())
     assert (ego.steer == 0).all()
     state = HighwayState.from_tensordict(td["state"])
-    assert all(torch.equal(a, b) for a, b in zip(state.ego, ego)) and torch.equal(state.t, torch.zeros(3, dtype=torch.long))
+    assert all(torch.equal(a, b) for a, b in zip(state.ego, ego))
+    assert torch.equal(state.t, torch.zeros(3, dtype=torch.long))
     after = env.step(td.set("action", torch.zeros(3, 2)))["next", "state"]
     assert torch.equal(after["t"], torch.ones(3, dtype=torch.long)) and set(after.keys()) == set(HighwayState._fields)
 

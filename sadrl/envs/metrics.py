@@ -101,8 +101,9 @@ def first_contact(gap: Tensor, rel_speed: Tensor, present: Tensor, behind: Tenso
     """First time in ``[lo, hi]`` at which a vehicle at constant speed and the ego meet.
 
     The time to collision of an ego that accelerates (:func:`time_to_collision` is its
-    constant-speed form, where ``lo = 0`` and the horizon is unbounded). The ego drives with a constant acceleration until its speed reaches 0 and then stands;
-    the gap is a quadratic in time before the stop and linear after it, so the time is exact.
+    constant-speed form, with ``lo = 0`` and no horizon). The ego drives with a constant
+    acceleration until its speed reaches 0 and then stands; the gap is a quadratic in time
+    before the stop and linear after it, so the time is exact.
 
     Args:
         gap: ``(B, M)`` bumper-to-bumper gaps along the road [m].

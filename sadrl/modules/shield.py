@@ -15,7 +15,9 @@ until the profile at the slowest speed of the prediction has left it); an option
 collides is masked wherever another allowed option does not (where every option collides,
 those that collide latest stay allowed).
 
-Pure functions of the observation compute the mask (:func:`option_mask`);
+Pure functions of the observation (read through :func:`~sadrl.envs.observation.decode_ego` and
+:func:`~sadrl.envs.observation.decode_neighbors`) compute the mask (:func:`option_mask`), with the
+times to collision of :mod:`sadrl.envs.metrics`;
 :class:`Shield` is the environment transform that writes it and replaces an option outside
 it by the safest allowed one.
 """
