@@ -9,7 +9,7 @@ exception is a bug and keeps its traceback. ``SADRL_DEBUG=1`` in the environment
 What counts as a user error (:func:`is_user_error`): :class:`UserError` and its subclasses,
 ``ValueError`` (config checks, :class:`~sadrl.envs.commonroad.CommonRoadError`), the file errors
 ``FileNotFoundError``, ``FileExistsError``, ``IsADirectoryError``, ``NotADirectoryError`` and
-``PermissionError``, and :class:`~sadrl.trainers._common.CheckpointError`.
+``PermissionError``, and :class:`~sadrl.trainers.checkpoints.CheckpointError`.
 
 Use in a command's entry point::
 
@@ -54,9 +54,9 @@ class UsageError(UserError):
 def _user_error_types() -> tuple[type[BaseException], ...]:
     types: tuple[type[BaseException], ...] = (UserError, ValueError, *_FILE_ERRORS)
     # Only a loaded module can have raised its error: no import (of torch) just to check.
-    common = sys.modules.get("sadrl.trainers._common")
-    if common is not None and hasattr(common, "CheckpointError"):
-        types += (common.CheckpointError,)
+    checkpoints = sys.modules.get("sadrl.trainers.checkpoints")
+    if checkpoints is not None and hasattr(checkpoints, "CheckpointError"):
+        types += (checkpoints.CheckpointError,)
     return types
 
 

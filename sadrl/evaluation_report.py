@@ -60,7 +60,7 @@ def checkpoint_policy(path: str, bank: ScenarioBank) -> tuple[TensorDictModuleBa
     """The policy of a trainer checkpoint and whether it picks options (False: continuous control)."""
     from sadrl.modules.hierarchy import make_env
     from sadrl.modules.networks import make_continuous_actor, make_option_actor, make_q_network
-    from sadrl.trainers._common import load_checkpoint
+    from sadrl.trainers.checkpoints import load_checkpoint
 
     state = load_checkpoint(path)
     config = yaml.safe_load(state["config"])

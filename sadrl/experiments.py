@@ -30,7 +30,7 @@ from sadrl.io import STDOUT, atomic_write_json, atomic_write_text
 
 __all__ = ["EXPERIMENTS", "load_experiment", "run_experiment"]
 
-#: Where the experiment configs live (beside the trainers' configs).
+#: Where the experiment configs live (beside the trainers' configs, ``configs/trainers/``).
 EXPERIMENTS = Path(__file__).resolve().parent / "configs" / "experiments"
 
 
@@ -89,12 +89,11 @@ def _figures(policy, hierarchical: bool, bank) -> dict:
 def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments", only: list[str] | None = None,
                    stream=STDOUT) -> dict:
     """Run (or continue) experiment ``name``; returns the results written to ``results.json``."""
-    from hydra import compose, initialize_config_dir
-    from omegaconf import OmegaConf
+    import importlib
 
     from sadrl.bench import machine_info
     from sadrl.evaluation_report import load_policy
-    from sadrl.trainers._common import CONFIGS
+    from sadrl.trainers.compose import compose_config, config_text
 
     spec = load_experiment(name)
     out = Path(out_root) / spec["name"]
@@ -117,9 +116,6 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
     results["baselines"] = {b: {label: _figures(*load_policy(b, bank), bank) for label, bank in banks.items()}
                             for b in spec.get("baselines", [])}
     save()
-    from sadrl.trainers._off_policy import train as train_off_policy
-    from sadrl.trainers._on_policy import train as train_on_policy
-
     for run in spec["runs"]:
         label, algo = run["label"], run["algo"]
         if only and label not in only:
@@ -129,9 +125,8 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
             overrides = [_expand(o, folders) for o in run.get("overrides", [])] + [
                 f"seed={seed}", f"logger.name={_slug(label)}", "logger.backend=csv", f"logger.dir={out / 'runs'}",
                 f"checkpoint.path={out / 'checkpoints' / f'{_slug(label)}-seed{seed}.pt'}"]
-            with initialize_config_dir(config_dir=str(CONFIGS), version_base="1.3"):
-                cfg = compose(algo, overrides=overrides)
-            text = OmegaConf.to_yaml(cfg)
+            cfg = compose_config(algo, overrides)
+            text = config_text(cfg)
             if results["runs"].get(key, {}).get("config") == text:
                 continue  # done before with this config
             if stream:
@@ -139,7 +134,7 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
             for old in (out / "runs").glob(f"{_slug(label)}__seed{seed}__*"):  # logs of an older config
                 shutil.rmtree(old, ignore_errors=True)
             t0 = time.perf_counter()
-            last = (train_off_policy if algo in ("dqn", "qrdqn") else train_on_policy)(cfg, algo)
+            last = importlib.import_module(f"sadrl.trainers.{algo}").main(cfg)
             wall = time.perf_counter() - t0
             atomic_write_text(out / "configs" / f"{_slug(label)}-seed{seed}.yaml", text)
             evals = {}

@@ -52,12 +52,9 @@ def bench_sadrl(label: str, overrides: list[str], frames: int, threads: int) -> 
         recent, total = float(rows[-1][-1]), int(float(rows[-1][0]))
         envs = next((int(o.split("=")[1]) for o in overrides if o.startswith("env.batch_size=")), None)
     if envs is None:
-        from hydra import compose, initialize_config_dir
+        from sadrl.trainers.compose import compose_config
 
-        from sadrl.trainers.a2c import CONFIGS
-
-        with initialize_config_dir(config_dir=str(CONFIGS), version_base="1.3"):
-            envs = int(compose("a2c").env.batch_size)
+        envs = int(compose_config("a2c").env.batch_size)
     return {"stack": f"sadrl A2C, {label}", "envs": envs, "frames": total, "frames_per_s": recent,
             "wall_s": wall, "command": " ".join(["python -m sadrl.trainers.a2c", *overrides])}
 

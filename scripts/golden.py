@@ -45,9 +45,8 @@ def episodes() -> dict[str, list[int]]:
 
 def training(folder: Path) -> dict[str, dict[str, float]]:
     """Last losses and actor checksum of 1280 frames of each trainer (seed 5, random traffic)."""
-    from hydra import compose, initialize_config_dir
-
-    from sadrl.trainers._common import CONFIGS, load_checkpoint
+    from sadrl.trainers.checkpoints import load_checkpoint
+    from sadrl.trainers.compose import compose_config
 
     out = {}
     for algo in TRAINERS:
@@ -56,9 +55,7 @@ def training(folder: Path) -> dict[str, dict[str, float]]:
                      "checkpoint.interval_frames=1280", f"checkpoint.path={folder}/{algo}.pt", "logger.backend=none"]
         if algo in ("dqn", "qrdqn"):
             overrides += ["buffer.learn_start=320", "buffer.batch_size=64", "loss.updates_per_batch=2"]
-        with initialize_config_dir(config_dir=str(CONFIGS), version_base="1.3"):
-            cfg = compose(algo, overrides=overrides)
-        last = train(cfg, algo)
+        last = train(compose_config(algo, overrides), algo)
         state = load_checkpoint(folder / f"{algo}.pt")
         actor = state["actor"] if "actor" in state else state["qnet"]
         row = {k: float(last[k]) for k in LOSSES if k in last}
@@ -72,7 +69,7 @@ def train(cfg, algo: str) -> dict:
     """One training run; returns the last logged values (the trainers' entry, in one place)."""
     import importlib
 
-    return importlib.import_module(f"sadrl.trainers.{algo}").train(cfg, algo)
+    return importlib.import_module(f"sadrl.trainers.{algo}").main(cfg)
 
 
 def record() -> dict:

@@ -67,7 +67,7 @@ def test_evaluate_baselines_and_a_checkpoint_writes_markdown_and_csv(tmp_path, c
     from sadrl.envs.builders import random_traffic_bank
     from sadrl.modules.hierarchy import make_env
     from sadrl.modules.networks import make_option_actor, make_q_network
-    from sadrl.trainers._common import save_checkpoint
+    from sadrl.trainers.checkpoints import save_checkpoint
 
     ds.build_synthetic_set(tmp_path / "set", {"A": (1, 2)}, seed=0, stream=None, workers=1)
     env, _ = make_env(random_traffic_bank(2), batch_size=1)

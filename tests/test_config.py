@@ -1,31 +1,37 @@
-from pathlib import Path
+"""The env's settings in a trainer's config: the defaults are HighwayConfig's, values are typed, bad keys are named."""
+
+import dataclasses
 
 import pytest
-import yaml
 
-from sadrl.envs.config import HighwayConfig, RewardConfig, config_from_dict
+from sadrl.envs.config import HighwayConfig, RewardConfig
+from sadrl.trainers.compose import compose_config, typed
+from sadrl.trainers.config import A2CConfig
 
-YAML = Path(__file__).resolve().parents[1] / "configs" / "env" / "highway.yaml"
+
+def env_config(*overrides) -> HighwayConfig:
+    return typed(compose_config("a2c", list(overrides)), A2CConfig).env
 
 
-def test_the_yaml_holds_the_defaults():
-    assert config_from_dict(yaml.safe_load(YAML.read_text())) == HighwayConfig()
+def test_the_schema_holds_the_defaults():
+    env = env_config("env.compile=false")
+    assert HighwayConfig(**{f.name: getattr(env, f.name) for f in dataclasses.fields(HighwayConfig)}) == HighwayConfig()
 
 
 def test_values_are_taken():
-    cfg = config_from_dict({"reward": {"collision": -5}, "standstill_time": 2, "compile": True})
+    cfg = env_config("env.reward.collision=-5", "env.standstill_time=2", "env.compile=true")
     assert cfg.reward == RewardConfig(collision=-5.0) and cfg.standstill_time == 2.0 and cfg.compile
+    assert isinstance(cfg, HighwayConfig)  # what the env takes
 
 
-@pytest.mark.parametrize("data, message", [
-    ({"sensor_rnage": 50}, r"HighwayConfig: unknown key 'sensor_rnage'"),
-    ({"reward": {"goal": 1}}, r"HighwayConfig.reward: unknown key 'goal'"),
-    ({"sensor_range": "far"}, r"HighwayConfig.sensor_range: expected a number, got 'far'"),
-    ({"allow_reverse": 1}, r"HighwayConfig.allow_reverse: expected true or false"),
-    ({"invalid_action": "ignore"}, r"HighwayConfig.invalid_action: 'ignore'"),
-    ({"sensor_range": -1.0}, r"HighwayConfig.sensor_range: must be positive"),
-    ({"vehicle": {}}, r"unknown key 'vehicle'"),
+@pytest.mark.parametrize("override, message", [
+    ("+env.sensor_rnage=50", r"config: unknown key 'env.sensor_rnage'"),
+    ("+env.reward.goal=1", r"config: unknown key 'env.reward.goal'"),
+    ("env.sensor_range=far", r"config: env.sensor_range expects float \(a number\), got 'far'"),
+    ("env.allow_reverse=maybe", r"config: env.allow_reverse expects true or false, got .maybe."),
+    ("env.invalid_action=ignore", r"config: env.invalid_action must be raise or zero, got 'ignore'"),
+    ("env.sensor_range=-1.0", r"config: env.sensor_range must be positive"),
 ])
-def test_bad_config_names_the_key(data, message):
+def test_bad_config_names_the_key(override, message):
     with pytest.raises(ValueError, match=message):
-        config_from_dict(data)
+        env_config(override)

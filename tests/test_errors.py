@@ -51,7 +51,7 @@ def test_debug_shows_the_traceback_of_user_errors(monkeypatch):
 
 def test_checkpoint_and_commonroad_errors_are_user_errors():
     from sadrl.envs.commonroad import CommonRoadError
-    from sadrl.trainers._common import CheckpointError
+    from sadrl.trainers.checkpoints import CheckpointError
 
     assert is_user_error(CheckpointError("a.pt: no such checkpoint"))
     assert is_user_error(CommonRoadError("f.xml:3: malformed XML"))

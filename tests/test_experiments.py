@@ -43,9 +43,9 @@ def test_a_tiny_experiment_runs_and_continues(tmp_path, monkeypatch):
     table = (out / "table.md").read_text()
     assert "| A2C | 2 | 320 | " in table and "| maintain |" in table
     # A second call finds every run done with the same config and trains nothing.
-    import sadrl.trainers._on_policy as on_policy
+    import sadrl.trainers.a2c as a2c
 
-    monkeypatch.setattr(on_policy, "train", lambda *a, **k: pytest.fail("trained again"))
+    monkeypatch.setattr(a2c, "main", lambda *a, **k: pytest.fail("trained again"))
     run_experiment(str(spec), out_root=tmp_path / "results", stream=None)
 
 

@@ -28,7 +28,7 @@ def mode(path):
                                                           (0o002, 0o664, 0o775)])
 def test_written_files_and_folders_follow_the_umask(tmp_path, mask, file_mode, folder_mode):
     from sadrl.scenarios.datasets import _Staging
-    from sadrl.trainers._common import load_checkpoint, save_checkpoint
+    from sadrl.trainers.checkpoints import load_checkpoint, save_checkpoint
 
     with umask(mask):
         written = atomic_write_bytes(tmp_path / "new" / "a.bin", b"abc")
@@ -55,7 +55,7 @@ def test_an_atomic_write_replaces_and_leaves_no_temporary_file(tmp_path):
 
 
 def _save_checkpoint(path, data):
-    from sadrl.trainers._common import save_checkpoint
+    from sadrl.trainers.checkpoints import save_checkpoint
 
     return save_checkpoint(path, {"weights": torch.full((4,), float(len(data)))})
 
@@ -63,7 +63,7 @@ def _save_checkpoint(path, data):
 @pytest.mark.parametrize("write", [atomic_write_bytes, _save_checkpoint], ids=["bytes", "checkpoint"])
 @pytest.mark.parametrize("fails", ["fsync", "replace"])  # mid-write (data in the temporary file) or at the rename
 def test_a_failed_write_leaves_the_old_file(tmp_path, monkeypatch, write, fails):
-    from sadrl.trainers._common import load_checkpoint
+    from sadrl.trainers.checkpoints import load_checkpoint
 
     target = tmp_path / "a.pt"
     _save_checkpoint(target, b"good")

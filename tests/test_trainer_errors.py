@@ -7,9 +7,16 @@ from pathlib import Path
 
 import pytest
 import torch
+from omegaconf import OmegaConf
 
-from sadrl.trainers._common import check_values, save_checkpoint
-from tests.test_trainers import config
+from sadrl.trainers.checkpoints import save_checkpoint
+from sadrl.trainers.compose import typed
+from tests.test_trainers import config, train
+
+
+def check_values(cfg):
+    """The config as its schema's frozen dataclasses, whose ``__post_init__`` checks every range."""
+    return typed(cfg, OmegaConf.get_type(cfg))
 
 PROG = "sadrl.trainers.a2c"
 TINY = ["scenarios.source=random", "env.batch_size=16", "env.compile=false", "collector.frames_per_batch=320",
@@ -82,7 +89,7 @@ def test_values_are_checked_for_range(tmp_path, override, message):
 
 
 def test_whole_floats_pass_and_values_are_checked_before_anything_is_built(tmp_path, monkeypatch):
-    from sadrl.trainers import _common
+    from sadrl.trainers import a2c
 
     check_values(config(tmp_path, "collector.total_frames=1e6", "collector.frames_per_batch=3.2e2"))
     check_values(config(tmp_path, "loss.minibatch_size=10", name="ppo"))
@@ -92,29 +99,29 @@ def test_whole_floats_pass_and_values_are_checked_before_anything_is_built(tmp_p
     def built(*_):
         raise AssertionError("built before the config was checked")
 
-    monkeypatch.setattr(_common, "scenario_banks", built)
-    monkeypatch.setattr(_common, "load_checkpoint", built)
+    monkeypatch.setattr(a2c, "scenario_banks", built)
+    monkeypatch.setattr(a2c, "resumed", built)
     with pytest.raises(ValueError, match="collector.total_frames"):
-        _common.setup(config(tmp_path, "collector.total_frames=0"), "a2c")
+        a2c.main(config(tmp_path, "collector.total_frames=0"))
 
 
-def test_a_checkpoint_of_another_algorithm_is_refused(tmp_path):
-    from sadrl.trainers._common import setup
+def test_a_checkpoint_of_another_algorithm_is_refused(tmp_path, monkeypatch):
+    from sadrl.trainers import a2c
 
+    monkeypatch.setattr(a2c, "scenario_banks", lambda *_: pytest.fail("built before the checkpoint was checked"))
     path = save_checkpoint(tmp_path / "dqn.pt", {"algo": "dqn", "frames": 320})
     with pytest.raises(ValueError, match="dqn.pt: a dqn checkpoint, not a2c"):
-        setup(config(tmp_path, f"resume={path}"), "a2c")
+        train(config(tmp_path, f"resume={path}"))
 
 
 def test_wandb_online_without_a_login_falls_back_to_offline(tmp_path, monkeypatch, capsys):
-    from omegaconf import OmegaConf
-
-    from sadrl.trainers._common import make_logger
+    from sadrl.trainers.config import LoggerBackend, LoggerConfig
+    from sadrl.trainers.run_logging import make_logger
 
     monkeypatch.setenv("WANDB_MODE", "online")
     monkeypatch.delenv("WANDB_API_KEY", raising=False)
     monkeypatch.setenv("NETRC", str(tmp_path / "no-netrc"))
-    logger = make_logger(OmegaConf.create({"backend": "wandb", "dir": str(tmp_path), "project": "p"}), "x")
+    logger = make_logger(LoggerConfig(backend=LoggerBackend.wandb, dir=str(tmp_path), project="p"), "x")
     try:
         ours = [line for line in capsys.readouterr().err.splitlines() if "login" in line]  # wandb adds its own
         assert len(ours) == 1 and "no wandb login" in ours[0] and "offline run under" in ours[0]

@@ -1,19 +1,25 @@
 """Trainers: a smoke run, resume continues the frame count, bad config and checkpoints fail clearly."""
 
+import importlib
+
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
 
-from sadrl.trainers._common import CheckpointError, load_checkpoint, save_checkpoint
-from sadrl.trainers.a2c import CONFIGS, train
+from sadrl.trainers.checkpoints import CheckpointError, load_checkpoint, save_checkpoint
+from sadrl.trainers.compose import compose_config
+from sadrl.trainers.config import CONFIGS
 
 
 def config(tmp_path, *overrides, name="a2c"):
-    with initialize_config_dir(config_dir=str(CONFIGS), version_base="1.3"):
-        return compose(name, overrides=[
-            "scenarios.source=random", "env.batch_size=16", "env.compile=false", "collector.frames_per_batch=320",
-            "eval.interval_frames=640", "checkpoint.interval_frames=640", f"checkpoint.path={tmp_path}/a2c.pt",
-            f"logger.dir={tmp_path}/runs", *overrides])
+    return compose_config(name, [
+        "scenarios.source=random", "env.batch_size=16", "env.compile=false", "collector.frames_per_batch=320",
+        "eval.interval_frames=640", "checkpoint.interval_frames=640", f"checkpoint.path={tmp_path}/a2c.pt",
+        f"logger.dir={tmp_path}/runs", *overrides])
+
+
+def train(cfg, algo="a2c"):
+    """The trainer's ``main`` (``python -m sadrl.trainers.<algo>`` runs it on the composed config)."""
+    return importlib.import_module(f"sadrl.trainers.{algo}").main(cfg)
 
 
 def test_a2c_smoke_run_logs_and_checkpoints(tmp_path):
@@ -65,7 +71,7 @@ def test_the_critic_can_learn_at_every_step(tmp_path):
 def test_episode_statistics_count_decisions_per_episode_across_batches():
     from tensordict import TensorDict
 
-    from sadrl.trainers._common import EpisodeStats
+    from sadrl.trainers.run_logging import EpisodeStats
 
     def batch(decision, done):
         decision, done = torch.tensor(decision, dtype=torch.bool), torch.tensor(done, dtype=torch.bool)
@@ -105,11 +111,9 @@ def test_ppo_smoke_run_takes_several_minibatch_steps(tmp_path):
 
 @pytest.mark.parametrize("algo", ["dqn", "qrdqn"])
 def test_value_based_smoke_runs_learn_from_the_replay_buffer(tmp_path, algo):
-    from sadrl.trainers._off_policy import train as train_off_policy
-
     cfg = config(tmp_path, "collector.total_frames=960", "logger.backend=csv", "buffer.learn_start=320",
                  "buffer.batch_size=64", "loss.updates_per_batch=2", "explore.annealing_frames=640", name=algo)
-    last = train_off_policy(cfg, algo)
+    last = train(cfg, algo)
     assert last["frames"] == 960 and "train/loss" in last and "test/share/goal_reached" in last
     assert last["train/epsilon"] < 1.0
     state = load_checkpoint(tmp_path / "a2c.pt")
@@ -117,7 +121,7 @@ def test_value_based_smoke_runs_learn_from_the_replay_buffer(tmp_path, algo):
     # 3 batches, learning from the first (320 frames in the buffer): 3 x 2 optimiser steps.
     assert {int(v["step"]) for v in state["optim"]["state"].values()} == {6}
     # Resume: frames, weights and optimiser continue.
-    more = train_off_policy(config(tmp_path, "collector.total_frames=1280", "logger.backend=none",
+    more = train(config(tmp_path, "collector.total_frames=1280", "logger.backend=none",
                                    "buffer.learn_start=320", "buffer.batch_size=64", "loss.updates_per_batch=2",
                                    f"resume={tmp_path}/a2c.pt", name=algo), algo)
     assert more["frames"] == 1280
@@ -183,16 +187,19 @@ def test_unknown_keys_and_wrong_types_stop_before_training(tmp_path):
 
 
 def test_options_and_shield_come_from_the_config(tmp_path):
-    from sadrl.trainers._common import setup
+    from sadrl.trainers.compose import typed
+    from sadrl.trainers.config import A2CConfig
+    from sadrl.trainers.setup import scenario_banks, train_env
 
-    run = setup(config(tmp_path, "shield.enabled=false", "shield.min_gap=7.5", "options.lane_change_duration=5.0",
-                       "options.accelerations=[1.0,0.0,-3.0,-7.0]"), "a2c")
+    run = typed(config(tmp_path, "shield.enabled=false", "shield.min_gap=7.5", "options.lane_change_duration=5.0",
+                       "options.accelerations=[1.0,0.0,-3.0,-7.0]"), A2CConfig)
+    env, pilot = train_env(run, scenario_banks(run.scenarios)[0], None)
     assert run.shield.enabled is False and run.shield.min_gap == 7.5
-    assert run.pilot.options.lane_change_duration == 5.0 and run.options.accelerations == (1.0, 0.0, -3.0, -7.0)
+    assert pilot.options.lane_change_duration == 5.0 and run.options.accelerations == (1.0, 0.0, -3.0, -7.0)
     last = train(config(tmp_path, "collector.total_frames=640", "logger.backend=none", "shield.enabled=false"))
     assert last.get("train/shield_interventions", 0.0) == 0.0 and last["test/shield_interventions_per_episode"] == 0.0
     with pytest.raises(ValueError, match="accelerations"):
-        setup(config(tmp_path, "options.accelerations=[1.0,2.0]"), "a2c")
+        typed(config(tmp_path, "options.accelerations=[1.0,2.0]"), A2CConfig)
 
 
 def test_missing_or_corrupt_checkpoints_give_clear_errors(tmp_path):
@@ -230,17 +237,17 @@ def test_a2c_learns_a_type_a_scenario_that_maintain_fails(tmp_path):
 
 @pytest.mark.parametrize("name", ["a2c_gpu", "a2c_sweep_local", "a2c_sweep_slurm"])
 def test_gpu_and_sweep_configs_compose_and_pass_the_key_check(name):
-    from omegaconf import OmegaConf
+    from hydra import compose, initialize_config_dir
 
-    from sadrl.trainers._common import check_keys
+    from sadrl.trainers.compose import typed
+    from sadrl.trainers.config import A2CConfig
 
     with initialize_config_dir(config_dir=str(CONFIGS), version_base="1.3"):
         cfg = compose(name, return_hydra_config=True)
     launcher = cfg.hydra.launcher._target_
     assert {"a2c_gpu": "BasicLauncher", "a2c_sweep_local": "JoblibLauncher", "a2c_sweep_slurm": "SlurmLauncher"}[name] \
         in launcher
-    with initialize_config_dir(config_dir=str(CONFIGS), version_base="1.3"):
-        check_keys(compose(name), OmegaConf.load(CONFIGS / "a2c.yaml"))
+    typed(compose_config(name), A2CConfig)  # every key of the A2C schema, every value in range
 
 
 def test_a_local_seed_sweep_runs_each_seed(tmp_path):

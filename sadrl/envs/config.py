@@ -1,10 +1,12 @@
-"""Typed, frozen configuration of the highway environment."""
+"""Typed, frozen configuration of the highway environment.
+
+The trainers compose these dataclasses into their Hydra configs (``env.*``, ``env.reward.*``, see
+:mod:`sadrl.trainers.config`), which type-check every value and run the range checks of ``__post_init__``.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
-
 from sadrl.envs.dynamics import VEHICLE_TYPE_2, VehicleParams
 
 __all__ = ["RewardConfig", "HighwayConfig"]
@@ -59,54 +61,12 @@ class HighwayConfig:
     standstill_time: float = 3.0
     sensor_range: float = 100.0
     allow_reverse: bool = False
-    invalid_action: Literal["raise", "zero"] = "raise"
+    invalid_action: str = "raise"
     compile: bool = False
 
     def __post_init__(self):
         if self.invalid_action not in ("raise", "zero"):
-            raise ValueError(f"HighwayConfig.invalid_action: {self.invalid_action!r}, expected 'raise' or 'zero'")
+            raise ValueError(f"HighwayConfig.invalid_action must be raise or zero, got {self.invalid_action!r}")
         for name in ("standstill_time", "sensor_range"):
             if not getattr(self, name) > 0:
-                raise ValueError(f"HighwayConfig.{name}: must be positive, got {getattr(self, name)}")
-
-
-def _typed(owner: str, key: str, value, default):
-    """``value`` converted to the type of ``default``, or a ValueError naming the key."""
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise ValueError(f"{owner}.{key}: expected true or false, got {value!r}")
-        return value
-    if isinstance(default, (int, float)):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError(f"{owner}.{key}: expected a number, got {value!r}")
-        return type(default)(value)
-    if isinstance(default, str):
-        if not isinstance(value, str):
-            raise ValueError(f"{owner}.{key}: expected a string, got {value!r}")
-        return value
-    raise ValueError(f"{owner}.{key}: cannot be set from a config file")
-
-
-def _from_dict(cls, data: dict, owner: str, nested: dict):
-    if not isinstance(data, dict):
-        raise ValueError(f"{owner}: expected a mapping, got {type(data).__name__}")
-    defaults = cls()
-    known = {f for f in cls.__dataclass_fields__}
-    kwargs = {}
-    for key, value in data.items():
-        if key not in known or key == "vehicle":
-            raise ValueError(f"{owner}: unknown key {key!r} (known: {', '.join(sorted(known - {'vehicle'}))})")
-        if key in nested:
-            kwargs[key] = _from_dict(nested[key], value, f"{owner}.{key}", {})
-        else:
-            kwargs[key] = _typed(owner, key, value, getattr(defaults, key))
-    return cls(**kwargs)
-
-
-def config_from_dict(data: dict) -> HighwayConfig:
-    """Build a :class:`HighwayConfig` from a mapping (e.g. ``configs/env/highway.yaml``).
-
-    Unknown keys and values of the wrong type raise a ValueError that names the key. The ego
-    vehicle stays CommonRoad vehicle type 2.
-    """
-    return _from_dict(HighwayConfig, data, "HighwayConfig", {"reward": RewardConfig})
+                raise ValueError(f"HighwayConfig.{name} must be positive, got {getattr(self, name)}")

@@ -79,13 +79,13 @@ class OptionConfig:
 
     def __post_init__(self):
         if len(self.accelerations) != len(LONGITUDINAL):
-            raise ValueError(f"OptionConfig.accelerations: need {len(LONGITUDINAL)} values, got {self.accelerations}")
+            raise ValueError(f"OptionConfig.accelerations must hold {len(LONGITUDINAL)} values, got {self.accelerations}")
         for name in ("lane_change_duration", "lateral_frequency", "lateral_damping", "steering_time_constant",
                      "lane_change_speed", "stop_speed", "lateral_speed"):
             if not getattr(self, name) > 0:
-                raise ValueError(f"OptionConfig.{name}: must be positive, got {getattr(self, name)}")
+                raise ValueError(f"OptionConfig.{name} must be positive, got {getattr(self, name)}")
         if self.stop_speed > self.lane_change_speed:
-            raise ValueError(f"OptionConfig.stop_speed: must not exceed lane_change_speed ({self.lane_change_speed}), "
+            raise ValueError(f"OptionConfig.stop_speed must not exceed lane_change_speed ({self.lane_change_speed}), "
                              f"got {self.stop_speed}")
         if not 0 <= self.decision_period < float("inf"):
-            raise ValueError(f"OptionConfig.decision_period: must be finite and >= 0, got {self.decision_period}")
+            raise ValueError(f"OptionConfig.decision_period must be >= 0 [s] and finite, got {self.decision_period}")

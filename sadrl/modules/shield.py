@@ -65,7 +65,7 @@ class ShieldConfig:
     def __post_init__(self):
         for name in ("min_gap", "min_ttc", "horizon"):
             if not getattr(self, name) > 0:
-                raise ValueError(f"ShieldConfig.{name}: must be positive, got {getattr(self, name)}")
+                raise ValueError(f"ShieldConfig.{name} must be positive, got {getattr(self, name)}")
 
 
 def _first_root(c0: Tensor, c1: Tensor, c2: Tensor, lo: Tensor, hi: Tensor) -> Tensor:

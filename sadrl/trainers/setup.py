@@ -1,0 +1,74 @@
+"""The start every trainer shares: device, seeds and threads, the scenario banks, the env, the collector."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+from torchrl.collectors import Collector
+
+from sadrl.envs.bank import ScenarioBank
+from sadrl.trainers.config import CollectorConfig, ScenariosConfig, TrainerConfig
+
+__all__ = ["start", "scenario_banks", "train_env", "make_collector"]
+
+
+def _check_device(device: str) -> None:
+    device = torch.device(device)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"config: device={device}: CUDA is not available "
+                         f"({'no GPU found' if torch.version.cuda else 'this torch build has no CUDA'})")
+    if device.type == "cuda" and device.index is not None and device.index >= torch.cuda.device_count():
+        raise ValueError(f"config: device={device}: there are {torch.cuda.device_count()} CUDA devices")
+
+
+def start(cfg: TrainerConfig) -> None:
+    """Check that ``cfg.device`` is there, seed torch and set its threads."""
+    _check_device(cfg.device)
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(cfg.threads)
+
+
+def scenario_banks(cfg: ScenariosConfig) -> tuple[ScenarioBank, ScenarioBank]:
+    """``(train, test)`` banks for ``cfg``: the default set, a random-traffic bank, or a set folder.
+
+    ``kinds`` keeps those scenario types of the set, ``count`` the first scenarios of each split.
+    """
+    from sadrl.scenarios.datasets import ensure_default_set, load_set
+
+    if cfg.source == "random":
+        from sadrl.envs.builders import random_traffic_bank
+
+        return random_traffic_bank(32, seed=1), random_traffic_bank(8, seed=2)
+    folder = ensure_default_set() if cfg.source == "default" else Path(cfg.source)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"scenarios.source: {folder} is not a scenario set folder")
+    kinds = list(cfg.kinds) if cfg.kinds else None
+    banks = [load_set(folder, split, kinds=kinds) for split in (cfg.train_split, cfg.test_split)]
+    if cfg.count:  # the first scenarios of each split (e.g. one, for the overfitting test)
+        banks = [bank[: cfg.count] for bank in banks]
+    return banks[0], banks[1]
+
+
+def train_env(cfg: TrainerConfig, bank: ScenarioBank, resume: dict | None, hierarchical: bool = True):
+    """``(env, pilot)`` on the train split: the hierarchical env (options, pilot, shield) or, with
+    ``hierarchical=False``, the plain env the policy controls directly (no pilot: None).
+
+    A resumed run's env continues its streams from the checkpoint; one without them (an older
+    format) gets streams that differ from the start's.
+    """
+    from sadrl.envs.highway import HighwayEnv
+    from sadrl.modules.hierarchy import make_env
+
+    seed = cfg.seed + (resume["frames"] if resume and "env" not in resume else 0)
+    if hierarchical:
+        return make_env(bank, batch_size=cfg.env.batch_size, device=cfg.device, config=cfg.env, seed=seed,
+                        options=cfg.options, shield=cfg.shield)
+    return HighwayEnv(bank, batch_size=cfg.env.batch_size, config=cfg.env, device=cfg.device, seed=seed), None
+
+
+def make_collector(env, policy, cfg: CollectorConfig, frames: int) -> Collector:
+    """A collector of the frames left after ``frames``, in whole batches (the last may pass ``total_frames``)."""
+    left, per_batch = max(0, cfg.total_frames - frames), cfg.frames_per_batch
+    return Collector(env, policy, frames_per_batch=per_batch, total_frames=max(-(-left // per_batch), 1) * per_batch,
+                     auto_register_policy_transforms=True)
