@@ -261,3 +261,48 @@ def test_a_local_seed_sweep_runs_each_seed(tmp_path):
     done = subprocess.run(args, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     assert {load_checkpoint(tmp_path / f"a2c-seed{k}.pt")["frames"] for k in (0, 1)} == {320}
+
+
+def test_reward_settings_reach_the_training_env_and_frame_counts_are_whole(tmp_path):
+    from sadrl.trainers.compose import typed
+    from sadrl.trainers.config import A2CConfig
+    from sadrl.trainers.setup import scenario_banks, train_env
+
+    run = typed(config(tmp_path, "env.reward.collision=-5", "env.reward.progress=0.01", "collector.total_frames=1e6"),
+                A2CConfig)
+    env, _ = train_env(run, scenario_banks(run.scenarios)[0], None)
+    assert env.base_env.config.reward.collision == -5.0 and env.base_env.config.reward.progress == 0.01
+    assert run.collector.total_frames == 1_000_000 and type(run.collector.total_frames) is int
+
+
+@pytest.mark.parametrize("algo, present, absent", [
+    ("a2c", ["hierarchy:", "reward:", "critic_steps:", "total_frames:"], ["buffer:", "clip_epsilon:", "quantiles:"]),
+    ("qrdqn", ["buffer:", "explore:", "quantiles:", "kappa:"], ["hierarchy:", "gae_lambda:", "double_dqn:"]),
+])
+def test_help_lists_the_keys_of_the_trainer_and_no_groups(algo, present, absent):
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-m", f"sadrl.trainers.{algo}", "--help"], capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.startswith(f"python -m sadrl.trainers.{algo} ")
+    assert "Configuration groups" not in done.stdout and "experiments" not in done.stdout
+    assert all(key in done.stdout for key in present) and not any(key in done.stdout for key in absent)
+
+
+def test_the_progress_bar_shows_frames_elapsed_and_eta():
+    import io
+    import re
+
+    from sadrl.trainers.progress import Progress
+
+    out = io.StringIO()
+    progress = Progress(total=1000, frames=200, stream=out)
+    rates = progress.rates(600)
+    progress.show({"frames": 600, "train/share_goal_reached": 0.25, "test/share/goal_reached": 0.5})
+    progress.close()
+    text = out.getvalue()
+    assert rates["time/frames_per_s"] > 0 and set(rates) == {"time/frames_per_s", "time/frames_per_s_recent"}
+    assert "600/1.00k" in text and re.search(r"\d\d:\d\d<\d\d:\d\d", text)  # elapsed < remaining
+    assert "goal (train) 25.0%" in text and "G (test) 50.0%" in text

@@ -1,13 +1,11 @@
-"""The trainers' configs: one frozen dataclass per component, registered in Hydra's ConfigStore.
+"""The trainers' configs: one frozen dataclass per component, one schema per trainer.
 
-Hydra composes ``configs/trainers/<algo>.yaml`` (what the algorithm chooses: its loss, optimiser,
-exploration, replay buffer, checkpoint file) over the algorithm's schema (``<algo>_schema``,
-registered by :mod:`sadrl.trainers.compose`:
-:class:`A2CConfig`, :class:`PPOConfig`, :class:`DQNConfig`, :class:`QRDQNConfig`), whose fields
-give every other default. Composing types every value (``seed=1.5`` or ``optim.lr=fast`` fail
-there); :func:`sadrl.trainers.compose.typed` then builds the dataclasses, whose ``__post_init__``
-checks the ranges. Frame counts (:data:`Frames`) are floats in the schema, so that ``1e6`` is
-accepted, and whole numbers once built.
+``configs/trainers/<algo>.yaml`` holds the algorithm's choices (loss, optimiser, exploration, replay
+buffer, checkpoint file) over its schema (:class:`A2CConfig`, :class:`PPOConfig`, :class:`DQNConfig`,
+:class:`QRDQNConfig`, stored in Hydra's ConfigStore by :mod:`sadrl.trainers.compose`), whose fields
+give every other default. Composing types each value; :func:`~sadrl.trainers.compose.typed` builds
+the dataclasses, whose ``__post_init__`` checks the ranges. Frame counts (:data:`Frames`) are
+floats in the schema (``1e6`` is one) and whole numbers once built.
 """
 
 from __future__ import annotations
@@ -28,23 +26,22 @@ __all__ = ["CONFIGS", "Frames", "LoggerBackend", "CriticSteps", "ScenariosConfig
            "OptimConfig", "NetworkConfig", "QuantileNetworkConfig", "LoggerConfig", "EvalConfig", "CheckpointConfig",
            "ExploreConfig", "BufferConfig", "A2CLossConfig", "PPOLossConfig", "DQNLossConfig", "QRDQNLossConfig",
            "TrainerConfig", "A2CConfig", "PPOConfig", "DQNConfig", "QRDQNConfig", "SCHEMAS"]
-
 #: The trainers' YAML configs (``sadrl/configs`` links to the repository's top-level ``configs/``; wheels carry them).
 CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "trainers"
-
 #: A number of frames: a float in the schema (``1e6`` parses as one), a whole number once built.
 Frames = float
 
 
-def _whole(owner: object, name: str, least: int) -> None:
-    """Set ``owner.name`` (a frozen dataclass's field) to its int value, or raise naming it."""
-    value = getattr(owner, name)
-    shown = int(value) if isinstance(value, float) and value.is_integer() else value
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not float(value).is_integer():
-        raise ValueError(f"{type(owner).__name__}.{name} must be a whole number, got {shown!r}")
-    if value < least:
-        raise ValueError(f"{type(owner).__name__}.{name} must be >= {least}, got {shown!r}")
-    object.__setattr__(owner, name, int(value))
+def _whole(owner: object, least: int, *names: str) -> None:
+    """Set the fields ``names`` of a frozen dataclass to their int values, or raise naming the first bad one."""
+    for name in names:
+        value = getattr(owner, name)
+        shown = int(value) if isinstance(value, float) and value.is_integer() else value
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not float(value).is_integer():
+            raise ValueError(f"{type(owner).__name__}.{name} must be a whole number, got {shown!r}")
+        if value < least:
+            raise ValueError(f"{type(owner).__name__}.{name} must be >= {least}, got {shown!r}")
+        object.__setattr__(owner, name, int(value))
 
 
 def _at_least(owner: object, least: float, *names: str) -> None:
@@ -112,7 +109,9 @@ class EnvConfig(HighwayConfig):
 
 @dataclass(frozen=True)
 class CollectorConfig:
-    """Attributes:
+    """The collector.
+
+    Attributes:
         frames_per_batch: frames per collected batch, ``env.batch_size`` x steps.
         total_frames: frames to train.
     """
@@ -121,13 +120,17 @@ class CollectorConfig:
     total_frames: Frames = 1_000_000
 
     def __post_init__(self):
-        _whole(self, "frames_per_batch", 1)
-        _whole(self, "total_frames", 1)
+        _whole(self, 1, "frames_per_batch", "total_frames")
 
 
 @dataclass(frozen=True)
 class OptimConfig:
-    """Adam and gradient clipping. Attributes: lr: learning rate. max_grad_norm: clipping norm."""
+    """Adam and gradient clipping.
+
+    Attributes:
+        lr: the learning rate.
+        max_grad_norm: gradients are clipped to this norm.
+    """
 
     lr: float = MISSING
     max_grad_norm: float = MISSING
@@ -138,7 +141,11 @@ class OptimConfig:
 
 @dataclass(frozen=True)
 class NetworkConfig:
-    """Attributes: hidden: the MLPs' hidden layer widths."""
+    """The networks.
+
+    Attributes:
+        hidden: the MLPs' hidden layer widths.
+    """
 
     hidden: tuple[int, ...] = (64, 64)
 
@@ -149,7 +156,11 @@ class NetworkConfig:
 
 @dataclass(frozen=True)
 class QuantileNetworkConfig(NetworkConfig):
-    """Attributes: quantiles: quantiles per option (QR-DQN)."""
+    """The QR-DQN network.
+
+    Attributes:
+        quantiles: quantiles per option.
+    """
 
     quantiles: int = MISSING
 
@@ -160,7 +171,9 @@ class QuantileNetworkConfig(NetworkConfig):
 
 @dataclass(frozen=True)
 class LoggerConfig:
-    """Attributes:
+    """The run's logger.
+
+    Attributes:
         backend: wandb, csv or none.
         project: the wandb project.
         name: run names are ``<name>__seed<k>__<time>`` (None: the algorithm's name).
@@ -180,29 +193,37 @@ class LoggerConfig:
 
 @dataclass(frozen=True)
 class EvalConfig:
-    """Attributes: interval_frames: the test split is evaluated every this many frames, and at the end."""
+    """The evaluation on the test split during training.
+
+    Attributes:
+        interval_frames: every this many frames, and at the end.
+    """
 
     interval_frames: Frames = 250_000
 
     def __post_init__(self):
-        _whole(self, "interval_frames", 1)
+        _whole(self, 1, "interval_frames")
 
 
 @dataclass(frozen=True)
 class CheckpointConfig:
-    """Attributes: interval_frames: a checkpoint every this many frames, and at the end. path: its file."""
+    """The checkpoints.
+
+    Attributes:
+        interval_frames: one every this many frames, and one at the end.
+        path: the file (each checkpoint replaces the last).
+    """
 
     interval_frames: Frames = 250_000
     path: str = MISSING
 
     def __post_init__(self):
-        _whole(self, "interval_frames", 1)
+        _whole(self, 1, "interval_frames")
 
 
 @dataclass(frozen=True)
 class ExploreConfig:
-    """Epsilon-greedy over the allowed options, annealed linearly from ``eps_init`` to ``eps_end``
-    over ``annealing_frames``."""
+    """Epsilon-greedy over the allowed options, from ``eps_init`` to ``eps_end`` over ``annealing_frames``."""
 
     eps_init: float = MISSING
     eps_end: float = MISSING
@@ -212,7 +233,7 @@ class ExploreConfig:
         for name in ("eps_init", "eps_end"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"ExploreConfig.{name} must be in [0, 1], got {getattr(self, name)!r}")
-        _whole(self, "annealing_frames", 1)
+        _whole(self, 1, "annealing_frames")
 
 
 @dataclass(frozen=True)
@@ -230,8 +251,8 @@ class BufferConfig:
     learn_start: Frames = MISSING
 
     def __post_init__(self):
-        _whole(self, "size", 1)
-        _whole(self, "learn_start", 0)
+        _whole(self, 1, "size")
+        _whole(self, 0, "learn_start")
         _at_least(self, 1, "batch_size")
 
 
@@ -337,8 +358,12 @@ class TrainerConfig:
 
 @dataclass(frozen=True)
 class A2CConfig(TrainerConfig):
-    """A2C (:mod:`sadrl.trainers.a2c`). Attributes: hierarchy: options through pilot and shield (False:
-    the policy controls steering rate and acceleration directly, the ablation)."""
+    """A2C (:mod:`sadrl.trainers.a2c`).
+
+    Attributes:
+        hierarchy: options through pilot and shield (False: the policy controls steering rate and
+            acceleration directly, the ablation).
+    """
 
     hierarchy: bool = True
     network: NetworkConfig = field(default_factory=NetworkConfig)
