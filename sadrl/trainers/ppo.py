@@ -23,7 +23,7 @@ from sadrl.trainers.config import PPOConfig, CriticSteps
 from sadrl.trainers.evaluation import crossed, test_due, test_figures
 from sadrl.trainers.progress import Progress
 from sadrl.trainers.returns import decision_advantages
-from sadrl.trainers.run_logging import EpisodeStats, log_metrics, open_run, policy_statistics
+from sadrl.trainers.run_logging import EpisodeStats, close_run, log_metrics, open_run, policy_statistics
 from sadrl.trainers.setup import make_collector, scenario_banks, start, train_env
 from sadrl.trainers.updates import decision_steps, gradient_step, shuffled_minibatches
 
@@ -105,8 +105,7 @@ def main(cfg: DictConfig | PPOConfig) -> dict:
     progress.close()
     checkpoint(frames)
     collector.shutdown()
-    if logger is not None and run["backend"] == "wandb":
-        logger.experiment.finish()
+    close_run(logger, run)
     return log
 
 

@@ -30,7 +30,7 @@ from sadrl.trainers.evaluation import crossed, test_due, test_figures
 from sadrl.trainers.losses import QRDQNLoss
 from sadrl.trainers.progress import Progress
 from sadrl.trainers.returns import decision_transitions
-from sadrl.trainers.run_logging import EpisodeStats, log_metrics, open_run
+from sadrl.trainers.run_logging import EpisodeStats, close_run, log_metrics, open_run
 from sadrl.trainers.setup import make_collector, scenario_banks, start, train_env
 from sadrl.trainers.updates import gradient_step
 
@@ -109,8 +109,7 @@ def main(cfg: DictConfig | QRDQNConfig) -> dict:
     progress.close()
     checkpoint(frames)
     collector.shutdown()
-    if logger is not None and run["backend"] == "wandb":
-        logger.experiment.finish()
+    close_run(logger, run)
     return log
 
 

@@ -19,7 +19,7 @@ from tensordict import TensorDictBase
 from sadrl.envs.metrics import REASONS, Termination
 from sadrl.trainers.config import LoggerBackend, LoggerConfig
 
-__all__ = ["open_run", "make_logger", "log_metrics", "EpisodeStats", "policy_statistics"]
+__all__ = ["open_run", "close_run", "make_logger", "log_metrics", "EpisodeStats", "policy_statistics"]
 
 
 def open_run(cfg: LoggerConfig, algo: str, seed: int, resume: dict | None) -> tuple[dict, object]:
@@ -34,6 +34,12 @@ def open_run(cfg: LoggerConfig, algo: str, seed: int, resume: dict | None) -> tu
     if logger is not None and cfg.backend is LoggerBackend.wandb:
         run["id"] = logger.experiment.id
     return run, logger
+
+
+def close_run(logger, run: dict) -> None:
+    """Finish the logged run (wandb writes its last files)."""
+    if logger is not None and run["backend"] == LoggerBackend.wandb.name:
+        logger.experiment.finish()
 
 
 def make_logger(cfg: LoggerConfig, name: str, run_id: str | None = None):
