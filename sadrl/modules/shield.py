@@ -64,7 +64,7 @@ class ShieldConfig:
     def __post_init__(self):
         for name in ("min_gap", "min_ttc", "horizon"):
             if not getattr(self, name) > 0:
-                raise ValueError(f"ShieldConfig.{name}: must be positive, got {getattr(self, name)}")
+                raise ValueError(f"ShieldConfig.{name} must be positive, got {getattr(self, name)}")
 
 
 def crossing_times(lane_width: Tensor, ego_width: float, duration: float) -> tuple[Tensor, Tensor]:
