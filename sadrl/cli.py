@@ -194,6 +194,46 @@ def _evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _watch(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from sadrl.evaluation_report import load_policy
+    from sadrl.scenarios.datasets import ensure_default_set, load_set
+    from sadrl.video import VIDEO_SUFFIXES, write_video
+    from sadrl.watch import record_episodes, tile
+
+    out = Path(args.output)
+    if out.suffix.lower() not in VIDEO_SUFFIXES:
+        raise UserError(f"{out}: unknown video format {out.suffix!r}; expected one of {', '.join(VIDEO_SUFFIXES)}")
+    if args.policy.endswith(".pt") and not Path(args.policy).is_file():
+        raise UserError(f"{args.policy}: no such checkpoint")
+    folder = ensure_default_set() if args.set == "default" else Path(args.set)
+    if not (folder / args.split).is_dir():
+        raise UserError(f"{folder}: no split {args.split!r} with scenarios")
+    bank = load_set(folder, args.split, kinds=args.kinds)
+    S = bank.batch_size[0]
+    picks = list(range(args.scenario, args.scenario + args.grid))
+    if picks[-1] >= S:
+        raise UserError(f"--scenario {args.scenario} --grid {args.grid}: {folder.name}/{args.split} has {S} scenarios "
+                        f"(indices 0 to {S - 1})")
+    try:
+        policy, hierarchical = load_policy(args.policy, bank)
+    except ValueError as e:
+        raise UserError(str(e)) from e
+    if not hierarchical:
+        raise UserError(f"{args.policy}: a continuous-control checkpoint; watch plays option policies")
+    episodes, ended = record_episodes(policy, bank, picks, device=args.device)
+    frames = tile(episodes, args.columns) if len(episodes) > 1 else episodes[0]
+    try:
+        write_video(frames[:: args.every], out, fps=10.0 / args.every)
+    except ImportError as e:
+        raise UserError(str(e)) from e
+    for k, how in zip(picks, ended):
+        print(f"scenario {k}: {how}")
+    print(f"wrote {out} ({len(frames[:: args.every])} frames)")
+    return 0
+
+
 def _plot(args: argparse.Namespace) -> int:
     from sadrl.plots import plot_termination_shares
 
@@ -245,6 +285,18 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--out", default="results/experiments", help="results root (default: results/experiments)")
     exp.add_argument("--only", nargs="+", default=None, help="run only these labels")
     exp.set_defaults(func=_experiment)
+    watch = sub.add_parser("watch", help="play a policy on scenarios of a set and write the episode as a video")
+    watch.add_argument("policy", help="maintain, random, rule-based, untrained, a checkpoint .pt, or module:attribute")
+    watch.add_argument("--set", default="default", help="a scenario set folder (default: the embedded set)")
+    watch.add_argument("--split", default="test", help="split (default: test)")
+    watch.add_argument("--kinds", nargs="+", default=None, help="only these scenario types of the set, e.g. cutout")
+    watch.add_argument("--scenario", type=_COUNT, default=0, help="index of the scenario in the split (default 0)")
+    watch.add_argument("--grid", type=_POSITIVE, default=1, help="tile this many scenarios from --scenario on")
+    watch.add_argument("--columns", type=_POSITIVE, default=None, help="columns of the grid (default: 1 up to 3, else 2)")
+    watch.add_argument("--every", type=_POSITIVE, default=1, help="keep every k-th frame (smaller files)")
+    watch.add_argument("--device", type=_device, default="cpu", help="torch device, e.g. cpu or cuda")
+    watch.add_argument("-o", "--output", required=True, help="the video to write: .gif, or .mp4 (needs moviepy)")
+    watch.set_defaults(func=_watch)
     plot = sub.add_parser("plot", help="training curves of CSV runs: termination shares per seed and over seeds")
     plot.add_argument("runs", nargs="+", help="run folders (logger.backend=csv), grouped by the name before __seed")
     plot.add_argument("-o", "--output", required=True, help="the PNG to write")

@@ -1,0 +1,107 @@
+"""Episodes as pictures: run a high-level policy on chosen scenarios and draw every step.
+
+``sadrl watch POLICY --set DIR --scenario K -o episode.gif`` is :func:`watch`; the gymnasium
+views' ``render()`` and the TorchRL env's ``render()`` draw with the same
+:class:`~sadrl.envs.render.FrameRenderer`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
+
+from sadrl.envs.bank import ScenarioBank
+from sadrl.envs.config import HighwayConfig
+from sadrl.envs.metrics import Termination
+from sadrl.envs.render import EgoPose, FrameRenderer, FrameStyle
+from sadrl.modules.options import LATERAL, LONGITUDINAL, NUM_OPTIONS, OPTIONS, OptionConfig
+from sadrl.modules.shield import ShieldConfig
+
+__all__ = ["ego_pose", "option_text", "record_episodes", "tile"]
+
+
+def ego_pose(state: TensorDictBase, i: int, config: HighwayConfig) -> EgoPose:
+    """The ego of sub-env ``i`` from the env's ``"state"`` entry, as a box centre (the state holds the rear axle)."""
+    x, y, _, v, yaw = (float(c) for c in state["ego"][i])
+    vp = config.vehicle
+    return EgoPose(x + vp.b * math.cos(yaw), y + vp.b * math.sin(yaw), yaw, v, vp.length, vp.width)
+
+
+def option_text(option: int, mask: torch.Tensor | None, intervened: bool, interventions: int) -> str:
+    """``"keep_lane/maintain | allowed K:1111 L:0011 R:1111 | shield 2"``: the running option, the mask by lateral part."""
+    parts = [OPTIONS[int(option)]]
+    if mask is not None:
+        bits = "".join("1" if bool(m) else "0" for m in mask.reshape(NUM_OPTIONS))
+        n = len(LONGITUDINAL)
+        parts.append("allowed " + " ".join(f"{'KLR'[k]}:{bits[k * n:(k + 1) * n]}" for k in range(len(LATERAL))))
+    parts.append(f"shield {interventions}" + (" (replaced)" if intervened else ""))
+    return " | ".join(parts)
+
+
+@torch.no_grad()
+def record_episodes(policy: TensorDictModuleBase, bank: ScenarioBank, scenarios: list[int], *,
+                    config: HighwayConfig | None = None, options: OptionConfig | None = None,
+                    shield: ShieldConfig | None = None, device: torch.device | str | None = None,
+                    deterministic: bool = True, style: FrameStyle | None = None) -> tuple[list[list[np.ndarray]], list[str]]:
+    """Play ``policy`` once on each of ``scenarios`` (in one batch); every step drawn.
+
+    Returns:
+        The frames of each episode (its first state to its last, inclusive) and how each ended.
+    """
+    from sadrl.modules.hierarchy import hierarchical_policy, make_env
+
+    config = config or HighwayConfig()
+    B = len(scenarios)
+    env, pilot = make_env(bank, batch_size=B, config=config, device=device, options=options, shield=shield)
+    run = hierarchical_policy(policy, pilot)
+    base = getattr(env, "base_env", env)
+    base.fix_scenarios(torch.as_tensor(scenarios, dtype=torch.long, device=env.device))
+    renderers = [FrameRenderer(bank, k, style) for k in scenarios]
+    frames: list[list[np.ndarray]] = [[] for _ in scenarios]
+    ended = [""] * B
+    mode = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
+    with set_exploration_type(mode):
+        td = env.reset()
+        for _ in range(int(bank.horizon.max()) + 1):
+            td = env.step(run(td))
+            nxt = td["next"]
+            for i in range(B):
+                if ended[i]:
+                    continue
+                mask = td.get("action_mask", None)
+                text = option_text(nxt["executed_option"][i], None if mask is None else mask[i],
+                                   bool(nxt["shield_intervened"][i]), int(nxt["shield_interventions"][i]))
+                frames[i].append(renderers[i].frame(int(td["state", "t"][i]), ego_pose(td["state"], i, config), text))
+                if bool(nxt["done"][i]):
+                    reason = Termination(int(nxt["termination"][i])).label
+                    ended[i] = reason
+                    frames[i].append(renderers[i].frame(int(nxt["state", "t"][i]), ego_pose(nxt["state"], i, config),
+                                                        f"{text} | {reason.upper()}"))
+            if all(ended):
+                break
+            td = step_mdp(td, keep_other=True)
+    base.fix_scenarios(None)
+    return frames, [e or "running" for e in ended]
+
+
+def tile(episodes: list[list[np.ndarray]], columns: int | None = None) -> list[np.ndarray]:
+    """Frames of several episodes side by side in a grid; an episode that ended keeps its last frame."""
+    n = len(episodes)
+    columns = columns or (1 if n < 4 else 2)
+    rows = math.ceil(n / columns)
+    h, w, _ = episodes[0][0].shape
+    length = max(len(e) for e in episodes)
+    out = []
+    for t in range(length):
+        canvas = np.full((rows * h, columns * w, 3), 255, dtype=np.uint8)
+        for k, ep in enumerate(episodes):
+            r, c = divmod(k, columns)
+            canvas[r * h:(r + 1) * h, c * w:(c + 1) * w] = ep[min(t, len(ep) - 1)]
+        out.append(canvas)
+    return out
+

@@ -1,0 +1,92 @@
+"""Watching episodes: frames per step until the episode ends, videos on disk, `sadrl watch`."""
+
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+
+from sadrl.envs.builders import make_bank
+from sadrl.envs.render import EGO_RGB, FrameStyle
+from sadrl.evaluate import evaluate
+from sadrl.modules.baselines import RuleBasedDriver, maintain_policy
+from sadrl.scenarios.synthetic import generate
+from sadrl.video import write_video
+from sadrl.watch import record_episodes, tile
+
+
+@pytest.fixture(scope="module")
+def bank():
+    gen = torch.Generator().manual_seed(3)
+    return make_bank([generate(kind, gen) for kind in ("A", "cutout")])
+
+
+def test_an_episode_has_a_frame_per_step_and_ends_as_evaluation_says(bank):
+    frames, ended = record_episodes(maintain_policy(), bank, [0, 1], style=FrameStyle(text=False))
+    result = evaluate(maintain_policy(), bank)
+    for k in range(2):
+        # The first state, then one frame after each step, up to the step the episode ended on.
+        assert len(frames[k]) == int(result.steps[k]) + 1
+        assert ended[k] == list(result.shares)[int(result.codes[k]) - 1]
+        # The ego stays where the frame is centred on it (rear of the window's middle row).
+        style = FrameStyle()
+        assert tuple(frames[k][-1][style.height // 2, int(style.behind * style.px_per_m)]) == EGO_RGB
+
+
+def test_tiles_keep_the_last_frame_of_an_episode_that_ended():
+    a = [np.full((4, 6, 3), v, np.uint8) for v in (1, 2)]
+    b = [np.full((4, 6, 3), v, np.uint8) for v in (5, 6, 7)]
+    grid = tile([a, b], columns=2)
+    assert len(grid) == 3 and grid[0].shape == (4, 12, 3)
+    assert grid[2][0, 0, 0] == 2 and grid[2][0, 6, 0] == 7
+
+
+def test_a_gif_has_every_frame(tmp_path):
+    frames = [np.full((16, 24, 3), 40 * k, np.uint8) for k in range(5)]
+    path = write_video(frames, tmp_path / "v.gif", fps=10)
+    with Image.open(path) as im:
+        assert im.n_frames == 5
+        im.seek(3)
+        assert np.asarray(im.convert("RGB"))[0, 0, 0] == 120
+
+
+def test_an_unknown_video_format_is_refused(tmp_path):
+    with pytest.raises(ValueError, match="unknown video format '.avi'"):
+        write_video([np.zeros((2, 2, 3), np.uint8)], tmp_path / "v.avi")
+
+
+def test_sadrl_watch_writes_a_video_for_a_baseline_and_a_checkpoint(tmp_path, capsys):
+    from hydra import compose, initialize_config_dir
+
+    from sadrl.cli import main
+    from sadrl.scenarios.datasets import build_synthetic_set
+    from sadrl.trainers._common import CONFIGS
+    from sadrl.trainers.a2c import train
+
+    build_synthetic_set(tmp_path / "set", {"A": (1, 2)}, seed=0, stream=None, workers=1)
+    assert main(["watch", "rule-based", "--set", str(tmp_path / "set"), "--grid", "2", "-o",
+                 str(tmp_path / "rule.gif")]) == 0
+    out = capsys.readouterr().out
+    assert "scenario 0:" in out and "scenario 1:" in out
+    with Image.open(tmp_path / "rule.gif") as im:
+        assert im.n_frames > 10 and im.size == (960, 2 * FrameStyle().height)
+    with initialize_config_dir(config_dir=str(CONFIGS), version_base="1.3"):
+        cfg = compose("a2c", overrides=[f"scenarios.source={tmp_path / 'set'}", "env.batch_size=4", "env.compile=false",
+                                        "collector.frames_per_batch=64", "collector.total_frames=64",
+                                        "logger.backend=none", f"checkpoint.path={tmp_path}/a2c.pt"])
+    train(cfg)
+    assert main(["watch", str(tmp_path / "a2c.pt"), "--set", str(tmp_path / "set"), "--scenario", "1",
+                 "--every", "2", "-o", str(tmp_path / "a2c.gif")]) == 0
+    with Image.open(tmp_path / "a2c.gif") as im:
+        assert im.n_frames > 5 and im.size == (960, FrameStyle().height)
+
+
+def test_sadrl_watch_names_a_scenario_past_the_end(tmp_path, capsys):
+    from sadrl.cli import main
+    from sadrl.scenarios.datasets import build_synthetic_set
+
+    build_synthetic_set(tmp_path / "set", {"A": (1, 1)}, seed=0, stream=None, workers=1)
+    assert main(["watch", "maintain", "--set", str(tmp_path / "set"), "--scenario", "3", "-o",
+                 str(tmp_path / "x.gif")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "has 1 scenarios" in err[0]
+    assert not (tmp_path / "x.gif").exists()
