@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from sadrl import __version__
 from sadrl.errors import UsageError, UserError, report, run_main
@@ -162,8 +163,38 @@ def _render(args: argparse.Namespace) -> int:
             if not egos:
                 raise UserError(f"{args.file}: no goal and no vehicle recorded long enough to be an ego")
             sc, what = egos[0], "first extracted ego"
-    out = render_scenario(sc, args.output, title=f"{rec.benchmark_id} ({what})")
+    if args.video:
+        return _render_video(sc, args)
+    try:
+        out = render_scenario(sc, args.output, title=f"{rec.benchmark_id} ({what})", at=args.at)
+    except ValueError as e:
+        raise UserError(f"{args.file}: {e}") from e
     print(f"wrote {out}")
+    return 0
+
+
+def _render_video(sc, args: argparse.Namespace) -> int:
+    """The scenario replayed, the ego driven by ``--policy``, written as a video."""
+    from sadrl.envs.builders import make_bank
+    from sadrl.evaluation_report import load_policy
+    from sadrl.video import VIDEO_SUFFIXES, write_video
+    from sadrl.watch import record_episodes
+
+    if Path(args.output).suffix.lower() not in VIDEO_SUFFIXES:
+        raise UserError(f"{args.output}: --video writes {' or '.join(VIDEO_SUFFIXES)}")
+    bank = make_bank([sc])
+    try:
+        policy, hierarchical = load_policy(args.policy, bank)
+    except ValueError as e:
+        raise UserError(str(e)) from e
+    if not hierarchical:
+        raise UserError(f"{args.policy}: a continuous-control checkpoint; --video plays option policies")
+    episodes, ended = record_episodes(policy, bank, [0])
+    try:
+        out = write_video(episodes[0], args.output, fps=10.0)
+    except ImportError as e:
+        raise UserError(str(e)) from e
+    print(f"wrote {out} ({len(episodes[0])} frames, {args.policy}: {ended[0]})")
     return 0
 
 
@@ -327,9 +358,12 @@ def build_parser() -> argparse.ArgumentParser:
                        help="processes building the (split, type) parts side by side (default: one per core)")
     build.add_argument("--overwrite", action="store_true", help="replace an existing set")
     build.set_defaults(func=_build)
-    render = scen_sub.add_parser("render", help="draw a CommonRoad scenario as PNG")
+    render = scen_sub.add_parser("render", help="draw a CommonRoad scenario as PNG, or replay it as a video")
     render.add_argument("file", help="a CommonRoad XML file")
-    render.add_argument("-o", "--output", required=True, help="the PNG to write")
+    render.add_argument("-o", "--output", required=True, help="the PNG to write (with --video: .gif or .mp4)")
+    render.add_argument("--at", type=float, default=0.0, help="draw the other vehicles at this time [s] (default 0)")
+    render.add_argument("--video", action="store_true", help="the whole scenario replayed, the ego driven by --policy")
+    render.add_argument("--policy", default="maintain", help="--video: the ego's policy (as for sadrl watch)")
     render.set_defaults(func=_render)
     return parser
 

@@ -62,6 +62,23 @@ def test_render_writes_a_png(tmp_path, capsys):
     assert capsys.readouterr().err.startswith(f"sadrl: {bad}:")
 
 
+def test_render_draws_a_later_time_and_replays_a_video(tmp_path, capsys):
+    from PIL import Image
+
+    good = tmp_path / "good.xml"
+    good.write_text(MINIMAL)
+    assert main(["scenarios", "render", str(good), "--at", "0.1", "-o", str(tmp_path / "later.png")]) == 0
+    assert main(["scenarios", "render", str(good), "--at", "1e4", "-o", str(tmp_path / "never.png")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--at 10000" in err[0] and "the scenario lasts" in err[0]
+    assert not (tmp_path / "never.png").exists()
+    assert main(["scenarios", "render", str(good), "--video", "-o", str(tmp_path / "replay.gif")]) == 0
+    out = capsys.readouterr().out
+    frames = int(out.split("(")[1].split()[0])
+    with Image.open(tmp_path / "replay.gif") as im:
+        assert im.n_frames == frames > 1
+
+
 def test_evaluate_baselines_and_a_checkpoint_writes_markdown_and_csv(tmp_path, capsys):
     import sadrl.scenarios.datasets as ds
     from sadrl.envs.builders import random_traffic_bank

@@ -14,7 +14,7 @@ import numpy as np
 
 from sadrl.envs.bank import ScenarioBank
 
-__all__ = ["FrameStyle", "EgoPose", "FrameRenderer", "world_to_pixels"]
+__all__ = ["FrameStyle", "EgoPose", "FrameRenderer", "world_to_pixels", "lane_bounds", "goal_outline", "arc_along"]
 
 EGO_RGB = (214, 39, 40)
 TRAFFIC_RGB = (31, 119, 180)
@@ -72,7 +72,7 @@ def _box(x, y, yaw, length, width) -> np.ndarray:
     return np.stack((x + c * local[:, 0] - s * local[:, 1], y + s * local[:, 0] + c * local[:, 1]), axis=-1)
 
 
-def _lane_bounds(centre: np.ndarray, width: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def lane_bounds(centre: np.ndarray, width: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Left and right bounds of a lane from its ``(P, 2)`` centre line and ``(P,)`` widths."""
     d = np.gradient(centre, axis=0) if len(centre) > 1 else np.array([[1.0, 0.0]])
     d = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-9)
@@ -80,7 +80,7 @@ def _lane_bounds(centre: np.ndarray, width: np.ndarray) -> tuple[np.ndarray, np.
     return centre + 0.5 * width[:, None] * normal, centre - 0.5 * width[:, None] * normal
 
 
-def _arc_along(ref: np.ndarray, pts: np.ndarray) -> np.ndarray:
+def arc_along(ref: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """Arc length along the polyline ``ref`` of the projection of each of ``pts`` (nearest segment)."""
     a, b = ref[:-1], ref[1:]
     seg = b - a
@@ -91,6 +91,21 @@ def _arc_along(ref: np.ndarray, pts: np.ndarray) -> np.ndarray:
     dist = np.linalg.norm(rel - t[..., None] * seg[None], axis=-1)
     k = dist.argmin(axis=1)
     return s0[k] + t[np.arange(len(pts)), k] * length[k]
+
+
+def goal_outline(ref: np.ndarray, centre: np.ndarray, width: np.ndarray, goal_s) -> np.ndarray | None:
+    """The polygon of a lane's part of the goal stretch ``goal_s`` (arc length on the reference
+    line ``ref``), resampled so that a goal shorter than a segment still shows; None if the lane misses it."""
+    if len(ref) < 2 or len(centre) < 2 or not np.all(np.isfinite(goal_s)):
+        return None
+    s = np.maximum.accumulate(arc_along(ref, centre))  # along the driving direction
+    lo, hi = max(float(goal_s[0]), s[0]), min(float(goal_s[1]), s[-1])
+    if hi <= lo:
+        return None
+    q = np.linspace(lo, hi, 16)
+    c = np.stack((np.interp(q, s, centre[:, 0]), np.interp(q, s, centre[:, 1])), -1)
+    left, right = lane_bounds(c, np.interp(q, s, width))
+    return np.concatenate((left, right[::-1]))
 
 
 class FrameRenderer:
@@ -117,13 +132,8 @@ class FrameRenderer:
             if not valid[lane].any():
                 continue
             c, w = xy[lane][valid[lane]], width[lane][valid[lane]]
-            left, right = _lane_bounds(c, w)
-            goal = None
-            if goal_lanes[lane] and np.isfinite(goal_s).any() and len(ref_xy) > 1:
-                s = _arc_along(ref_xy, c)
-                keep = (s >= goal_s[0]) & (s <= goal_s[1])
-                if keep.sum() >= 2:
-                    goal = np.concatenate((left[keep], right[keep][::-1]))
+            left, right = lane_bounds(c, w)
+            goal = goal_outline(ref_xy, c, w, goal_s) if goal_lanes[lane] else None
             lanes.append((np.concatenate((left, right[::-1])), left, right, goal))
         self.lanes = lanes
         self.veh = {k: n(getattr(b, f"veh_{k}")) for k in ("x", "y", "yaw", "valid")}
