@@ -1,4 +1,5 @@
-"""Training curves as PNG: the moving-average share of every termination reason, per seed and over seeds.
+"""Training curves as PNG: the moving-average share of every termination reason, the test G and the
+losses, per seed and over seeds.
 
 Reads runs logged with ``logger.backend=csv`` (TorchRL's ``CSVLogger``: one ``step,value`` file
 per scalar under ``RUN/scalars/``). Runs are grouped by the name before ``__seed`` (the trainers
@@ -20,7 +21,8 @@ import numpy as np
 
 from sadrl.envs.metrics import REASONS
 
-__all__ = ["read_scalar", "seed_curve", "mean_and_spread", "group_runs", "plot_termination_shares"]
+__all__ = ["read_scalar", "seed_curve", "mean_and_spread", "group_runs", "plot_termination_shares", "EXTRA_PANELS",
+           "extra_panels"]
 
 
 def read_scalar(run: str | os.PathLike, name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -94,35 +96,81 @@ def _frames_label(x: float, _pos=None) -> str:
     return f"{x / 1e6:g}M" if abs(x) >= 1e6 else f"{x / 1e3:g}k" if abs(x) >= 1e3 else f"{x:g}"
 
 
+#: The second row of ``sadrl plot``: test evaluations and losses, where the runs logged them.
+EXTRA_PANELS = (
+    ("test/share/goal_reached", "G on the test set [%]", 100.0),
+    ("test/share/collision", "test collisions [%]", 100.0),
+    ("train/loss_objective", "policy loss", 1.0),
+    ("train/loss_critic", "critic loss", 1.0),
+    ("train/loss", "TD loss", 1.0),
+    ("train/policy_entropy", "policy entropy [nats]", 1.0),
+)
+
+
+def _has(members: list[Path], name: str) -> bool:
+    return any((Path(m) / "scalars" / f"{name}.csv").is_file() for m in members)
+
+
+def _draw(ax, groups: dict[str, list[Path]], name: str, scale: float, colors: list[str], required: bool) -> None:
+    """Each group's mean with its spread over seeds and each seed thin, for one scalar (``required``:
+    every seed must have it, else the error names the file)."""
+    import matplotlib.ticker
+
+    for g, (label, members) in enumerate(sorted(groups.items())):
+        seeds = [seed for seed in _seeds(members) if required or _has(seed, name)]
+        if not seeds:
+            continue
+        color = colors[g % len(colors)]
+        curves = [seed_curve(seed, name) for seed in seeds]
+        for steps, values in curves:
+            ax.plot(steps, scale * values, color=color, lw=0.6, alpha=0.35, marker="." if len(steps) < 20 else None)
+        grid, mean, low, high = mean_and_spread(curves)
+        ax.fill_between(grid, scale * low, scale * high, color=color, alpha=0.15)
+        ax.plot(grid, scale * mean, color=color, lw=2, label=f"{label} ({len(curves)} seed{'s' * (len(curves) > 1)})")
+    ax.set_xlabel("frames")
+    ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(_frames_label))
+    ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(5))
+    ax.grid(alpha=0.3)
+
+
+def extra_panels(runs: list[str | os.PathLike]) -> list[tuple[str, str, float]]:
+    """The panels of :data:`EXTRA_PANELS` whose scalar at least one of ``runs`` logged."""
+    return [panel for panel in EXTRA_PANELS if _has([Path(r) for r in runs], panel[0])]
+
+
 def plot_termination_shares(runs: list[str | os.PathLike], out: str | os.PathLike, title: str | None = None) -> Path:
-    """One panel per termination reason: share over the last training episodes against frames."""
+    """Training curves as a PNG.
+
+    The first row has one panel per termination reason (the share over the last training
+    episodes against frames); a second row shows those of :data:`EXTRA_PANELS` that the runs
+    logged: the test G and collisions at each evaluation, the losses and the policy's entropy.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import matplotlib.ticker  # noqa: F401 (matplotlib.ticker below)
 
     from sadrl.io import atomic_write_bytes
 
     groups = group_runs(runs)
-    fig, axes = plt.subplots(1, len(REASONS), figsize=(4 * len(REASONS), 3.4), sharey=True)
+    extra = extra_panels(runs)
+    cols = max(len(REASONS), len(extra))
+    rows = 2 if extra else 1
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3.4 * rows), squeeze=False)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for reason, ax in zip(REASONS, axes):
-        for g, (label, members) in enumerate(sorted(groups.items())):
-            color = colors[g % len(colors)]
-            curves = [seed_curve(seed, f"train/share_{reason}") for seed in _seeds(members)]
-            for steps, values in curves:
-                ax.plot(steps, 100 * values, color=color, lw=0.6, alpha=0.35)
-            grid, mean, low, high = mean_and_spread(curves)
-            ax.fill_between(grid, 100 * low, 100 * high, color=color, alpha=0.15)
-            ax.plot(grid, 100 * mean, color=color, lw=2, label=f"{label} ({len(curves)} seed{'s' * (len(curves) > 1)})")
+    for reason, ax in zip(REASONS, axes[0]):
+        _draw(ax, groups, f"train/share_{reason}", 100.0, colors, required=True)
         ax.set_title(reason.replace("_", " "))
-        ax.set_xlabel("frames")
-        ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(_frames_label))
-        ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(5))
-        ax.grid(alpha=0.3)
-    axes[0].set_ylabel("share of training episodes [%]")
-    axes[-1].legend(fontsize=8, loc="best")
+        ax.set_ylim(-3, 103)
+    axes[0][0].set_ylabel("share of training episodes [%]")
+    axes[0][len(REASONS) - 1].legend(fontsize=8, loc="best")
+    for (name, label, scale), ax in zip(extra, axes[1] if extra else []):
+        _draw(ax, groups, name, scale, colors, required=False)
+        ax.set_title(label)
+    for row in axes:
+        for ax in row:
+            if not ax.has_data():
+                ax.set_visible(False)
     if title:
         fig.suptitle(title)
     fig.tight_layout()

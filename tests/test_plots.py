@@ -55,3 +55,28 @@ def test_a_resumed_run_is_one_curve(tmp_path):
     assert steps.tolist() == [100, 200, 300, 400, 500, 600, 700] and values[-1] == 0.7
     out = tmp_path / "curves.png"
     assert main(["plot", str(run), str(second), str(tmp_path / "a2c__seed0__t3"), "-o", str(out)]) == 0
+
+
+def test_test_g_and_losses_get_panels_of_their_own(tmp_path):
+    from sadrl.plots import extra_panels
+
+    plain = _run(tmp_path, "a2c__seed0__t", [100, 200], [0.1, 0.4])
+    assert extra_panels([plain]) == []
+    rich = _run(tmp_path, "a2c__seed1__t", [100, 200], [0.2, 0.5])
+    (rich / "scalars" / "test" / "share").mkdir(parents=True)
+    (rich / "scalars" / "test" / "share" / "goal_reached.csv").write_text("100,0.5\n200,0.75\n")
+    (rich / "scalars" / "train" / "loss_critic.csv").write_text("100,2.0\n200,1.0\n")
+    names = [name for name, _, _ in extra_panels([plain, rich])]
+    assert names == ["test/share/goal_reached", "train/loss_critic"]
+    out = tmp_path / "curves.png"
+    assert main(["plot", str(plain), str(rich), "-o", str(out)]) == 0
+    from PIL import Image
+
+    with Image.open(out) as im, Image.open(main_only(tmp_path, plain)) as one_row:
+        assert im.size[1] > 1.8 * one_row.size[1]  # a second row of panels
+
+
+def main_only(tmp_path, run):
+    out = tmp_path / "one_row.png"
+    assert main(["plot", str(run), "-o", str(out)]) == 0
+    return out
