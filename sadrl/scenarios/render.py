@@ -18,7 +18,7 @@ from sadrl.envs.render import EGO_RGB, GOAL_RGB, TRAFFIC_RGB, arc_along, goal_ou
 
 __all__ = ["render_scenario"]
 
-BEHIND, AHEAD, LONGEST = 40.0, 150.0, 600.0  # [m] window: behind the ego, ahead without a goal, at most
+BEHIND, AHEAD, LONGEST = 30.0, 150.0, 260.0  # [m] window: behind the ego, ahead without a goal, at most
 
 
 def _rgb(c) -> tuple[float, float, float]:
@@ -86,7 +86,7 @@ def render_scenario(sc: Scenario, path: str | os.PathLike, title: str | None = N
             g = None if outline_goal is None else frame(outline_goal)
         shapes.append((outline, frame(c), g))
     y_lo, y_hi = (min(y.min() for y in ys) - 2.0, max(y.max() for y in ys) + 2.0) if ys else (-10.0, 10.0)
-    fig_h = float(np.clip(fig_w * (y_hi - y_lo) / (x_hi - x_lo), 1.2, 8.0)) + 0.9
+    fig_h = float(np.clip((fig_w - 1.3) * (y_hi - y_lo) / (x_hi - x_lo), 0.8, 8.0)) + 1.0
     fig, ax = plt.subplots(figsize=(fig_w, fig_h), dpi=110)
     for outline, centre, g in shapes:
         ax.add_patch(Polygon(outline, closed=True, fc="0.85", ec="0.45", lw=0.6))
@@ -111,6 +111,8 @@ def render_scenario(sc: Scenario, path: str | os.PathLike, title: str | None = N
     ax.set_ylabel("left [m]")
     label = f"t = {at:g} s of {end:g} s" + (f", goal {goal[0] - ego_s:.0f}-{goal[1] - ego_s:.0f} m ahead"
                                               if goal is not None else ", no goal position")
+    if goal is not None and goal[0] - ego_s > x_hi:
+        label += " (beyond the window)"
     ax.set_title(f"{title} ({label})" if title else label, fontsize=9)
     fig.tight_layout()
     buf = io.BytesIO()
