@@ -90,3 +90,12 @@ def test_sadrl_watch_names_a_scenario_past_the_end(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "has 1 scenarios" in err[0]
     assert not (tmp_path / "x.gif").exists()
+
+
+def test_an_mp4_has_every_frame(tmp_path):
+    moviepy = pytest.importorskip("moviepy", reason="MP4 needs the video extra (moviepy)")
+    frames = [np.full((32, 48, 3), 40 * k, np.uint8) for k in range(6)]
+    path = write_video(frames, tmp_path / "v.mp4", fps=10)
+    with moviepy.VideoFileClip(str(path)) as clip:
+        assert clip.fps == 10 and round(clip.duration * clip.fps) == 6
+        assert abs(int(clip.get_frame(0.35)[8, 8, 0]) - 120) < 12  # frame 3, lossy codec
