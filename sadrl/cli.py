@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from sadrl import __version__
 from sadrl.errors import UsageError, UserError, report, run_main
@@ -163,8 +164,38 @@ def _render(args: argparse.Namespace) -> int:
             if not egos:
                 raise UserError(f"{args.file}: no goal and no vehicle recorded long enough to be an ego")
             sc, what = egos[0], "first extracted ego"
-    out = render_scenario(sc, args.output, title=f"{rec.benchmark_id} ({what})")
+    if args.video:
+        return _render_video(sc, args)
+    try:
+        out = render_scenario(sc, args.output, title=f"{rec.benchmark_id} ({what})", at=args.at)
+    except ValueError as e:
+        raise UserError(f"{args.file}: {e}") from e
     print(f"wrote {out}")
+    return 0
+
+
+def _render_video(sc, args: argparse.Namespace) -> int:
+    """The scenario replayed, the ego driven by ``--policy``, written as a video."""
+    from sadrl.scenarios.builders import make_bank
+    from sadrl.evaluation_report import load_policy
+    from sadrl.video import VIDEO_SUFFIXES, write_video
+    from sadrl.watch import record_episodes
+
+    if Path(args.output).suffix.lower() not in VIDEO_SUFFIXES:
+        raise UserError(f"{args.output}: --video writes {' or '.join(VIDEO_SUFFIXES)}")
+    bank = make_bank([sc])
+    try:
+        policy, hierarchical = load_policy(args.policy, bank)
+    except ValueError as e:
+        raise UserError(str(e)) from e
+    if not hierarchical:
+        raise UserError(f"{args.policy}: a continuous-control checkpoint; --video plays option policies")
+    episodes, ended = record_episodes(policy, bank, [0])
+    try:
+        out = write_video(episodes[0], args.output, fps=10.0)
+    except ImportError as e:
+        raise UserError(str(e)) from e
+    print(f"wrote {out} ({len(episodes[0])} frames, {args.policy}: {ended[0]})")
     return 0
 
 
@@ -193,6 +224,47 @@ def _evaluate(args: argparse.Namespace) -> int:
     print(markdown_table(rows), end="")
     md, csv_path = write_report(rows, args.out)
     print(f"wrote {md} and {csv_path}")
+    return 0
+
+
+def _watch(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from sadrl.evaluation_report import load_policy
+    from sadrl.scenarios.building import ensure_default_set
+    from sadrl.scenarios.cache import load_set
+    from sadrl.video import VIDEO_SUFFIXES, write_video
+    from sadrl.watch import record_episodes, tile
+
+    out = Path(args.output)
+    if out.suffix.lower() not in VIDEO_SUFFIXES:
+        raise UserError(f"{out}: unknown video format {out.suffix!r}; expected one of {', '.join(VIDEO_SUFFIXES)}")
+    if args.policy.endswith(".pt") and not Path(args.policy).is_file():
+        raise UserError(f"{args.policy}: no such checkpoint")
+    folder = ensure_default_set() if args.set == "default" else Path(args.set)
+    if not (folder / args.split).is_dir():
+        raise UserError(f"{folder}: no split {args.split!r} with scenarios")
+    bank = load_set(folder, args.split, kinds=args.kinds)
+    S = bank.batch_size[0]
+    picks = list(range(args.scenario, args.scenario + args.grid))
+    if picks[-1] >= S:
+        raise UserError(f"--scenario {args.scenario} --grid {args.grid}: {folder.name}/{args.split} has {S} scenarios "
+                        f"(indices 0 to {S - 1})")
+    try:
+        policy, hierarchical = load_policy(args.policy, bank)
+    except ValueError as e:
+        raise UserError(str(e)) from e
+    if not hierarchical:
+        raise UserError(f"{args.policy}: a continuous-control checkpoint; watch plays option policies")
+    episodes, ended = record_episodes(policy, bank, picks, device=args.device)
+    frames = tile(episodes, args.columns) if len(episodes) > 1 else episodes[0]
+    try:
+        write_video(frames[:: args.every], out, fps=10.0 / args.every)
+    except ImportError as e:
+        raise UserError(str(e)) from e
+    for k, how in zip(picks, ended):
+        print(f"scenario {k}: {how}")
+    print(f"wrote {out} ({len(frames[:: args.every])} frames)")
     return 0
 
 
@@ -247,6 +319,18 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--out", default="results/experiments", help="results root (default: results/experiments)")
     exp.add_argument("--only", nargs="+", default=None, help="run only these labels")
     exp.set_defaults(func=_experiment)
+    watch = sub.add_parser("watch", help="play a policy on scenarios of a set and write the episode as a video")
+    watch.add_argument("policy", help="maintain, random, rule-based, untrained, a checkpoint .pt, or module:attribute")
+    watch.add_argument("--set", default="default", help="a scenario set folder (default: the embedded set)")
+    watch.add_argument("--split", default="test", help="split (default: test)")
+    watch.add_argument("--kinds", nargs="+", default=None, help="only these scenario types of the set, e.g. cutout")
+    watch.add_argument("--scenario", type=_COUNT, default=0, help="index of the scenario in the split (default 0)")
+    watch.add_argument("--grid", type=_POSITIVE, default=1, help="tile this many scenarios from --scenario on")
+    watch.add_argument("--columns", type=_POSITIVE, default=None, help="columns of the grid (default: 1 up to 3, else 2)")
+    watch.add_argument("--every", type=_POSITIVE, default=1, help="keep every k-th frame (smaller files)")
+    watch.add_argument("--device", type=_device, default="cpu", help="torch device, e.g. cpu or cuda")
+    watch.add_argument("-o", "--output", required=True, help="the video to write: .gif, or .mp4 (needs moviepy)")
+    watch.set_defaults(func=_watch)
     plot = sub.add_parser("plot", help="training curves of CSV runs: termination shares per seed and over seeds")
     plot.add_argument("runs", nargs="+", help="run folders (logger.backend=csv), grouped by the name before __seed")
     plot.add_argument("-o", "--output", required=True, help="the PNG to write")
@@ -277,9 +361,12 @@ def build_parser() -> argparse.ArgumentParser:
                        help="processes building the (split, type) parts side by side (default: one per core)")
     build.add_argument("--overwrite", action="store_true", help="replace an existing set")
     build.set_defaults(func=_build)
-    render = scen_sub.add_parser("render", help="draw a CommonRoad scenario as PNG")
+    render = scen_sub.add_parser("render", help="draw a CommonRoad scenario as PNG, or replay it as a video")
     render.add_argument("file", help="a CommonRoad XML file")
-    render.add_argument("-o", "--output", required=True, help="the PNG to write")
+    render.add_argument("-o", "--output", required=True, help="the PNG to write (with --video: .gif or .mp4)")
+    render.add_argument("--at", type=float, default=0.0, help="draw the other vehicles at this time [s] (default 0)")
+    render.add_argument("--video", action="store_true", help="the whole scenario replayed, the ego driven by --policy")
+    render.add_argument("--policy", default="maintain", help="--video: the ego's policy (as for sadrl watch)")
     render.set_defaults(func=_render)
     return parser
 

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from sadrl.envs.render import lane_bounds  # one definition, shared with the frames of episodes
+
 __all__ = ["resample_polyline", "polyline_length", "project", "point_in_polygon", "lane_bounds"]
 
 
@@ -73,11 +75,3 @@ def _project_chunk(line: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.nd
     s0 = np.concatenate(([0.0], np.cumsum(length)))[:-1]
     idx = np.arange(len(pts))
     return s0[k] + tc[idx, k], np.sign(lat[idx, k]) * np.sqrt(d2[idx, k])
-
-
-def lane_bounds(centre: np.ndarray, width: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Left and right bounds of a lane from its centre line and widths."""
-    tangent = np.gradient(centre, axis=0)
-    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
-    normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)  # to the left
-    return centre + 0.5 * width[:, None] * normal, centre - 0.5 * width[:, None] * normal
