@@ -8,12 +8,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import torch
+from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torch import Tensor
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from sadrl.envs.bank import ScenarioBank
 from sadrl.envs.config import HighwayConfig
+from sadrl.envs.fault import collision_at_fault
 from sadrl.envs.highway import HighwayEnv
 from sadrl.envs.metrics import REASONS, Termination
 from sadrl.modules.hierarchy import hierarchical_policy, make_env
@@ -31,15 +33,25 @@ class EvalResult:
         codes: ``(S,)`` long :class:`~sadrl.envs.metrics.Termination` of each scenario's episode.
         steps: ``(S,)`` long length of each episode [steps].
         interventions: ``(S,)`` long options the shield replaced in each episode.
+        at_fault: ``(S,)`` bool, the episode ended in a collision the ego caused
+            (:func:`~sadrl.envs.fault.collision_at_fault`); False for every other ending.
     """
 
     codes: Tensor
     steps: Tensor
     interventions: Tensor
+    at_fault: Tensor | None = None
     counts: dict[str, int] = field(init=False)
 
     def __post_init__(self):
+        if self.at_fault is None:
+            self.at_fault = torch.zeros_like(self.codes, dtype=torch.bool)
         self.counts = {r: int((self.codes == int(Termination[r.upper()])).sum()) for r in REASONS}
+
+    @property
+    def at_fault_share(self) -> float:
+        """Share of episodes that ended in a collision the ego caused (part of the collision share)."""
+        return int(self.at_fault.sum()) / max(self.episodes, 1)
 
     @property
     def episodes(self) -> int:
@@ -59,6 +71,7 @@ class EvalResult:
     def summary(self) -> dict[str, float]:
         """Shares, episode count and mean interventions per episode, for logs and tables."""
         out = {f"share/{r}": s for r, s in self.shares.items()}
+        out["at_fault_collision"] = self.at_fault_share
         out["episodes"] = self.episodes
         out["shield_interventions_per_episode"] = float(self.interventions.float().mean()) if self.episodes else 0.0
         return out
@@ -91,7 +104,8 @@ def evaluate(
         deterministic: run stochastic policies in their deterministic mode.
 
     Returns:
-        The termination reason, length and shield interventions of every episode.
+        The termination reason, length and shield interventions of every episode, and whether
+        its collision (if it ended in one) was the ego's fault.
     """
     S = bank.batch_size[0]
     B = max(1, min(S, batch_size))
@@ -104,6 +118,8 @@ def evaluate(
     codes = torch.zeros(S, dtype=torch.long, device=dev)
     steps = torch.zeros(S, dtype=torch.long, device=dev)
     interventions = torch.zeros(S, dtype=torch.long, device=dev)
+    at_fault = torch.zeros(S, dtype=torch.bool, device=dev)
+    vehicle = (config or HighwayConfig()).vehicle
     limit = int(bank.horizon.max()) + 1
     mode = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
     base = getattr(env, "base_env", env)
@@ -116,6 +132,7 @@ def evaluate(
             code = torch.zeros(B, dtype=torch.long, device=dev)
             length = torch.zeros(B, dtype=torch.long, device=dev)
             count = torch.zeros(B, dtype=torch.long, device=dev)
+            fault = torch.zeros(B, dtype=torch.bool, device=dev)
             for t in range(limit):
                 td = env.step(run(td))
                 nxt = td["next"]
@@ -124,9 +141,23 @@ def evaluate(
                 length = torch.where(ended, t + 1, length)
                 if hierarchical:
                     count = torch.where(ended, nxt["shield_interventions"].reshape(B), count)
+                crashed = ended & (code == int(Termination.COLLISION))
+                if bool(crashed.any()):
+                    fault = fault | (crashed & _at_fault(nxt["state"], bank, vehicle))
                 if bool((code != 0).all()):
                     break
                 td = step_mdp(td, keep_other=True)
-            codes[idx], steps[idx], interventions[idx] = code[:n], length[:n], count[:n]
+            codes[idx], steps[idx], interventions[idx], at_fault[idx] = code[:n], length[:n], count[:n], fault[:n]
     base.fix_scenarios(None)
-    return EvalResult(codes=codes.cpu(), steps=steps.cpu(), interventions=interventions.cpu())
+    return EvalResult(codes=codes.cpu(), steps=steps.cpu(), interventions=interventions.cpu(), at_fault=at_fault.cpu())
+
+
+def _at_fault(state: TensorDictBase, bank: ScenarioBank, vehicle) -> Tensor:
+    """``(B,)`` whether the ego, in the env's ``"state"`` after a step, is at fault in a collision there."""
+    x, y, _, v, yaw = state["ego"].unbind(-1)  # the rear axle; the box is centred ``b`` ahead of it
+    scen, t = state["scenario"], state["t"].clamp_max(bank.veh_x.shape[-1] - 1)
+    at = lambda a: a[scen, :, t] if a.dim() == 3 else a[scen]  # noqa: E731
+    _, fault = collision_at_fault(x + vehicle.b * torch.cos(yaw), y + vehicle.b * torch.sin(yaw), yaw, v,
+                                  state["accel"], vehicle.length, vehicle.width, at(bank.veh_x), at(bank.veh_y),
+                                  at(bank.veh_yaw), at(bank.veh_length), at(bank.veh_width), at(bank.veh_valid))
+    return fault

@@ -92,16 +92,21 @@ def evaluate_sets(policies: list[str], banks: dict[str, ScenarioBank]) -> list[d
             policy, hierarchical = load_policy(spec, bank)
             result = evaluate(policy, bank, hierarchical=hierarchical)
             rows.append({"policy": spec, "set": name, "scenarios": result.episodes,
-                         "G_percent": 100.0 * result.goal_rate, **{r: s for r, s in result.shares.items()}})
+                         "G_percent": 100.0 * result.goal_rate, **{r: s for r, s in result.shares.items()},
+                         "collision_at_fault": result.at_fault_share})
     return rows
 
 
+#: Columns of the Markdown table after G: every reason, the at-fault part of the collisions after them.
+COLUMNS = (*REASONS, "collision_at_fault")
+
+
 def markdown_table(rows: list[dict]) -> str:
-    head = "| policy | set | scenarios | G [%] | " + " | ".join(REASONS) + " |"
-    lines = [head, "|---|---|---:|---:|" + "---:|" * len(REASONS)]
+    head = "| policy | set | scenarios | G [%] | " + " | ".join(COLUMNS).replace("collision_at_fault", "at fault") + " |"
+    lines = [head, "|---|---|---:|---:|" + "---:|" * len(COLUMNS)]
     for r in rows:
         lines.append(f"| {r['policy']} | {r['set']} | {r['scenarios']} | {r['G_percent']:.1f} | "
-                     + " | ".join(f"{100 * r[k]:.1f} %" for k in REASONS) + " |")
+                     + " | ".join(f"{100 * r[k]:.1f} %" for k in COLUMNS) + " |")
     return "\n".join(lines) + "\n"
 
 
