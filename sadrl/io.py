@@ -108,7 +108,7 @@ def _isatty(stream) -> bool:
         return False
 
 
-def progress_bar(total: int, desc: str, stream=STDERR, unit: str = "it"):
+def progress_bar(total: int, desc: str, stream=STDERR, unit: str = "it", **options):
     """A ``tqdm`` bar on ``stream`` (None: no output): count, rate, elapsed time and time left.
 
     On a terminal it shows after a second and redraws at most ten times a second. On anything
@@ -116,12 +116,13 @@ def progress_bar(total: int, desc: str, stream=STDERR, unit: str = "it"):
     once a minute, and at the end: a log gets a line a minute, not one per update, and work
     shorter than a minute (an error at the start included) writes nothing. The timings are
     :data:`TERMINAL_REFRESH` and :data:`LOG_REFRESH`. Use it as a context manager (it ends its
-    line when closed) and move it with ``update(n)``.
+    line when closed) and move it with ``update(n)``; ``options`` go to ``tqdm`` (e.g.
+    ``initial``, ``unit_scale``).
     """
     from tqdm import tqdm
 
     if stream is None:
-        return tqdm(total=total, disable=True)
+        return tqdm(total=total, disable=True, **options)
     delay, interval = TERMINAL_REFRESH if _isatty(stream) else LOG_REFRESH
     return tqdm(total=total, desc=desc, file=stream, unit=unit, delay=delay, mininterval=interval,
-                maxinterval=max(interval, 10.0), dynamic_ncols=True)
+                maxinterval=max(interval, 10.0), dynamic_ncols=True, **options)

@@ -292,12 +292,14 @@ def test_help_lists_the_keys_of_the_trainer_and_no_groups(algo, present, absent)
     assert all(key in done.stdout for key in present) and not any(key in done.stdout for key in absent)
 
 
-def test_the_progress_bar_shows_frames_elapsed_and_eta():
+def test_the_progress_bar_shows_frames_elapsed_and_eta(monkeypatch):
     import io
     import re
 
+    import sadrl.io
     from sadrl.trainers.progress import Progress
 
+    monkeypatch.setattr(sadrl.io, "LOG_REFRESH", (0.0, 0.0))  # a log's bar draws at once, not after a minute
     out = io.StringIO()
     progress = Progress(total=1000, frames=200, stream=out)
     rates = progress.rates(600)

@@ -5,9 +5,7 @@ from __future__ import annotations
 import collections
 import time
 
-from tqdm import tqdm
-
-from sadrl.io import STDOUT
+from sadrl.io import STDOUT, progress_bar
 
 __all__ = ["Progress"]
 
@@ -18,15 +16,15 @@ class Progress:
     Args:
         total: the frames to train.
         frames: frames already trained.
-        stream: where the bar goes (None: nowhere).
+        stream: where the bar goes (None: nowhere); on a terminal it redraws often, in a log
+            once a minute and at the end (:func:`sadrl.io.progress_bar`).
     """
 
     def __init__(self, total: int, frames: int, stream=STDOUT):
         self.frames_start, self.t_start = frames, time.perf_counter()
         self.recent = collections.deque([(self.t_start, frames)], maxlen=11)
         self.test_goal = float("nan")
-        self.bar = tqdm(total=total, initial=frames, unit="frames", unit_scale=True, file=stream,
-                        disable=stream is None, dynamic_ncols=True, mininterval=0.5)
+        self.bar = progress_bar(total, "training", stream, unit="frames", initial=frames, unit_scale=True)
 
     def rates(self, frames: int) -> dict[str, float]:
         """``time/frames_per_s`` since the start and ``time/frames_per_s_recent`` over the last 10 updates
