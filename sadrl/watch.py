@@ -11,26 +11,17 @@ import math
 
 import numpy as np
 import torch
-from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from sadrl.envs.bank import ScenarioBank
 from sadrl.envs.config import HighwayConfig
 from sadrl.envs.metrics import Termination
-from sadrl.envs.render import EgoPose, FrameRenderer, FrameStyle
+from sadrl.envs.render import FrameRenderer, FrameStyle, ego_pose
 from sadrl.modules.options import LATERAL, LONGITUDINAL, NUM_OPTIONS, OPTIONS, OptionConfig
 from sadrl.modules.shield import ShieldConfig
 
 __all__ = ["ego_pose", "option_text", "record_episodes", "tile"]
-
-
-def ego_pose(state: TensorDictBase, i: int, config: HighwayConfig) -> EgoPose:
-    """The ego of sub-env ``i`` from the env's ``"state"`` entry, as a box centre (the state holds the rear axle)."""
-    ego = state["ego"]
-    x, y, v, yaw = (float(ego[k][i]) for k in ("x", "y", "v", "yaw"))
-    vp = config.vehicle
-    return EgoPose(x + vp.b * math.cos(yaw), y + vp.b * math.sin(yaw), yaw, v, vp.length, vp.width)
 
 
 def option_text(option: int, mask: torch.Tensor | None, intervened: bool, interventions: int) -> str:

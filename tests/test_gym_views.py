@@ -1,4 +1,4 @@
-"""The gymnasium views: env checker, registration, vector autoreset, the hierarchical view."""
+"""The gymnasium views: env checker, registration, the default bank, the hierarchical view."""
 
 import gymnasium as gym
 import numpy as np
@@ -6,7 +6,7 @@ import pytest
 import torch
 from gymnasium.utils.env_checker import check_env
 
-from sadrl.gym_views import GYM_ID, OPTIONS_GYM_ID, HighwayGymEnv, HighwayOptionsGymEnv, HighwayVectorEnv
+from sadrl.gym_views import GYM_ID, OPTIONS_GYM_ID, HighwayGymEnv, HighwayOptionsGymEnv
 from sadrl.scenarios.builders import random_traffic_bank
 
 from .scenarios import bank, free_road_goal
@@ -18,20 +18,27 @@ def traffic():
 
 
 def test_gymnasium_env_checker(traffic):
-    check_env(HighwayGymEnv(traffic), skip_render_check=True)
+    check_env(HighwayGymEnv(traffic, render_mode="rgb_array"))
 
 
-def test_registered_id_makes_the_env():
+def test_registered_id_makes_the_env_on_the_default_sets_train_split():
+    from sadrl.scenarios.building import ensure_default_set
+    from sadrl.scenarios.cache import load_set
+
     env = gym.make(GYM_ID)
+    train = load_set(ensure_default_set(stream=None), "train")
+    played = env.unwrapped.sim.bank
+    assert played.batch_size == train.batch_size
+    torch.testing.assert_close(played.ego_x, train.ego_x) and torch.testing.assert_close(played.veh_x, train.veh_x)
     obs, info = env.reset(seed=3)
     assert env.observation_space.contains(obs) and info["termination"] == "running"
     obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
     assert env.observation_space.contains(obs)
 
 
-def test_a_module_qualified_id_imports_the_views_first():
+def test_a_module_qualified_id_imports_the_views_first(traffic):
     for env_id in (GYM_ID, OPTIONS_GYM_ID):
-        env = gym.make(f"sadrl.gym_views:{env_id}")
+        env = gym.make(f"sadrl.gym_views:{env_id}", bank=traffic)
         assert env.spec.id == env_id and env.observation_space.contains(env.reset(seed=0)[0])
 
 
@@ -55,30 +62,9 @@ def test_normalized_actions_map_onto_the_control_bounds():
         np.testing.assert_allclose(a[k], b[k], rtol=1e-6, atol=1e-6)
 
 
-def test_vector_env_steps_and_autoresets_same_step(traffic):
-    venv = HighwayVectorEnv(8, traffic, seed=0)
-    obs, _ = venv.reset(seed=0)
-    assert venv.observation_space.contains(obs)
-    venv.action_space.seed(0)
-    finished = 0
-    for _ in range(120):
-        obs, rew, term, trunc, infos = venv.step(venv.action_space.sample())
-        assert venv.observation_space.contains(obs)
-        assert rew.shape == term.shape == trunc.shape == (8,)
-        done = term | trunc
-        if done.any():
-            assert (infos["_final_obs"] == done).all()
-            for i in np.flatnonzero(done):
-                assert venv.single_observation_space.contains(infos["final_obs"][i])
-                assert infos["termination"][i] > 0
-            assert (venv._td["state", "t"][done] == 0).all()  # the returned one is the new episode's first
-            finished += int(done.sum())
-    assert finished > 8
-
-
 def test_hierarchical_view_passes_the_checker_and_publishes_the_mask(traffic):
-    check_env(HighwayOptionsGymEnv(traffic), skip_render_check=True)
-    env = gym.make(OPTIONS_GYM_ID)
+    check_env(HighwayOptionsGymEnv(traffic, render_mode="rgb_array"))
+    env = gym.make(OPTIONS_GYM_ID, bank=traffic)
     obs, info = env.reset(seed=0)
     assert env.action_space.n == 12 and obs["action_mask"].shape == (12,)
     assert np.array_equal(obs["action_mask"].astype(bool), info["action_mask"])

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from collections import OrderedDict
 
+import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torch import Tensor
@@ -24,12 +25,12 @@ from sadrl.envs.config import HighwayConfig
 from sadrl.envs.dynamics import rk4_step
 from sadrl.envs.geometry import wrap_angle
 from sadrl.envs.metrics import Termination, collides, offroad, termination_code, termination_reward
+from sadrl.envs.render import FrameStyle, StateRenderer
 from sadrl.envs.road import Road, offsets_on_lanes, project_onto_lanes, project_points, track_lane_coordinates
 from sadrl.envs.state import EgoState, HighwayState
 from sadrl.envs.traffic import build_traffic_index, collision_candidates, lane_neighbors
 
 __all__ = ["HighwayEnv"]
-
 
 
 #: Recent results of :func:`track_lane_coordinates`, keyed by the bank tensors they came from.
@@ -238,6 +239,17 @@ class HighwayEnv(EnvBase):
         h = _hash32(_hash32(self._seeds[which]) ^ _hash32(self._episodes[which] + 0x5BD1E995))
         self._episodes[which] += 1
         return h % self.bank.batch_size[0]
+
+    def render(self, tensordict: TensorDictBase, index: int | None = 0, text: str = "",
+               style: FrameStyle | None = None) -> np.ndarray:
+        """The ``(H, W, 3)`` uint8 frame of sub-env ``index``'s state in ``tensordict`` (its ``"state"`` entry);
+        ``index=None``: all of them, ``(B, H, W, 3)``. The env keeps no state, so the caller passes it
+        (TorchRL's ``PixelRenderTransform(pass_tensordict=True)`` does)."""
+        if getattr(self, "_renderer", None) is None or (style is not None and style != self._renderer.style):
+            self._renderer = StateRenderer(self.bank, self.config, style)
+        if index is None:
+            return np.stack([self._renderer.frame(tensordict["state"], i, text) for i in range(self.batch_size[0])])
+        return self._renderer.frame(tensordict["state"], index, text)
 
     # ------------------------------------------------------------- simulation
     def _evaluate(self, scen: Tensor, t: Tensor, ego: EgoState, accel: Tensor, hint: Tensor,

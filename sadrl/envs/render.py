@@ -8,13 +8,17 @@ shield's mask and interventions, the speed and the time.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from tensordict import TensorDictBase
 
 from sadrl.envs.bank import ScenarioBank
+from sadrl.envs.config import HighwayConfig
 
-__all__ = ["FrameStyle", "EgoPose", "FrameRenderer", "world_to_pixels", "lane_bounds", "goal_outline", "arc_along"]
+__all__ = ["FrameStyle", "EgoPose", "FrameRenderer", "StateRenderer", "ego_pose", "world_to_pixels", "lane_bounds",
+           "goal_outline", "arc_along"]
 
 EGO_RGB = (214, 39, 40)
 TRAFFIC_RGB = (31, 119, 180)
@@ -48,6 +52,14 @@ class EgoPose:
     v: float
     length: float = 4.508
     width: float = 1.61
+
+
+def ego_pose(state: TensorDictBase, i: int, config: HighwayConfig) -> EgoPose:
+    """The ego of sub-env ``i`` from the env's ``"state"`` entry, as a box centre (the state holds the rear axle)."""
+    ego = state["ego"]
+    x, y, v, yaw = (float(ego[k][i]) for k in ("x", "y", "v", "yaw"))
+    vp = config.vehicle
+    return EgoPose(x + vp.b * math.cos(yaw), y + vp.b * math.sin(yaw), yaw, v, vp.length, vp.width)
 
 
 def world_to_pixels(x, y, ego: EgoPose, style: FrameStyle) -> tuple[np.ndarray, np.ndarray]:
@@ -167,3 +179,24 @@ class FrameRenderer:
             draw.rectangle((0, 0, st.width, 16), fill=(255, 255, 255))
             draw.text((4, 2), line, fill=(0, 0, 0))
         return np.asarray(img, dtype=np.uint8)
+
+
+class StateRenderer:
+    """Frames of an env's current state: one :class:`FrameRenderer` per scenario, made on first use.
+
+    Args:
+        bank: the env's scenarios.
+        config: the env's settings (the ego's size and rear-axle offset).
+        style: frame size and scale.
+    """
+
+    def __init__(self, bank: ScenarioBank, config: HighwayConfig, style: FrameStyle | None = None):
+        self.bank, self.config, self.style = bank, config, style or FrameStyle()
+        self._renderers: dict[int, FrameRenderer] = {}
+
+    def frame(self, state: TensorDictBase, i: int = 0, text: str = "") -> np.ndarray:
+        """The ``(H, W, 3)`` uint8 picture of sub-env ``i`` of ``state`` (the env's ``"state"`` entry)."""
+        k = int(state["scenario"][i])
+        if k not in self._renderers:
+            self._renderers[k] = FrameRenderer(self.bank, k, self.style)
+        return self._renderers[k].frame(int(state["t"][i]), ego_pose(state, i, self.config), text)
