@@ -127,3 +127,17 @@ def test_torchrl_pixel_render_transform_and_video_recorder_draw_the_states_of_a_
     env.transform[-1].dump()
     (video,) = (tmp_path / "run" / "videos").glob("episode*.pt")
     assert torch.load(video).shape == (1, 7, 3, style.height, 2 * style.width)  # reset + 6 steps, side by side
+
+
+def test_the_options_view_writes_the_option_and_the_shield_on_the_frame(traffic):
+    from sadrl.gym_views import HighwayOptionsGymEnv
+
+    env = HighwayOptionsGymEnv(traffic, render_mode="rgb_array")
+    env.reset(seed=0)
+    plain = env.render()  # before any decision: time and speed only
+    np.testing.assert_array_equal(plain, env.env.base_env.render(env._td, 0))
+    env.step(option_index("keep_lane", "maintain"))
+    frame, bare = env.render(), env.env.base_env.render(env._td, 0)
+    band = 16  # the text line
+    np.testing.assert_array_equal(frame[band:], bare[band:])  # the same state drawn
+    assert (frame[:band] != bare[:band]).any()  # and the option's text added to the line
