@@ -141,3 +141,15 @@ def test_the_options_view_writes_the_option_and_the_shield_on_the_frame(traffic)
     band = 16  # the text line
     np.testing.assert_array_equal(frame[band:], bare[band:])  # the same state drawn
     assert (frame[:band] != bare[:band]).any()  # and the option's text added to the line
+
+
+def test_the_batched_options_view_renders_every_sub_env_with_its_option(traffic):
+    venv = gym.make_vec(OPTIONS_GYM_ID, num_envs=2, bank=traffic, render_mode="rgb_array")
+    venv.reset(seed=0)
+    venv.step(np.array([option_index("keep_lane", "maintain")] * 2))
+    frames, base, td = venv.render(), venv.unwrapped.env.base_env, venv.unwrapped._td
+    assert isinstance(frames, tuple) and len(frames) == 2
+    for i, frame in enumerate(frames):
+        bare = base.render(td, i)
+        np.testing.assert_array_equal(frame[16:], bare[16:])  # sub-env i's state
+        assert (frame[:16] != bare[:16]).any()  # with its option on the text line

@@ -8,7 +8,8 @@ from gymnasium.wrappers.vector import FlattenObservation
 
 from sadrl.envs import observation as ob
 from sadrl.envs.config import HighwayConfig
-from sadrl.gym_views import GYM_ID, OPTIONS_GYM_ID, HighwayVectorEnv
+from sadrl.envs.metrics import Termination
+from sadrl.gym_views import GYM_ID, OPTIONS_GYM_ID, HighwayOptionsVectorEnv, HighwayVectorEnv
 from sadrl.scenarios.builders import random_traffic_bank
 
 
@@ -114,18 +115,41 @@ def test_flatten_observation_wraps_the_batched_view(traffic):
     assert obs.shape == (3, size) and venv.observation_space.contains(obs)
 
 
-def test_make_vec_of_the_options_view_steps_decisions_with_both_autoreset_modes(traffic):
-    for mode in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
-        venv = gym.make_vec(OPTIONS_GYM_ID, num_envs=2, bank=traffic, autoreset_mode=mode)
-        assert venv.metadata["autoreset_mode"] == mode and venv.action_space.shape == (2,)
-        obs, infos = venv.reset(seed=0)
-        assert venv.observation_space.contains(obs)
-        ended = 0
-        for _ in range(40):
-            obs, rew, term, trunc, infos = venv.step(np.zeros(2, np.int64))
-            assert venv.observation_space.contains(obs)
-            assert (infos["steps"][infos["_steps"]] >= 1).all()  # a decision ran (NEXT_STEP: not on a reset)
-            if mode == AutoresetMode.SAME_STEP and (term | trunc).any():
-                assert (infos["_final_info"] == (term | trunc)).all()
-                ended += 1
-        assert mode == AutoresetMode.NEXT_STEP or ended > 0
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_the_batched_options_view_decides_like_single_views_in_turn(traffic, mode):
+    # One batched simulator against gymnasium's SyncVectorEnv of single views (seeds 3 + i):
+    # the same observations, rewards, ends, steps per decision and final observations.
+    batched = gym.make_vec(OPTIONS_GYM_ID, num_envs=3, bank=traffic, autoreset_mode=mode)
+    assert isinstance(batched.unwrapped, HighwayOptionsVectorEnv) and batched.metadata["autoreset_mode"] == mode
+    single = gym.make_vec(OPTIONS_GYM_ID, num_envs=3, vectorization_mode="sync", bank=traffic,
+                          vector_kwargs={"autoreset_mode": mode})
+    code = {t.label: int(t) for t in Termination}
+    ob_b, _ = batched.reset(seed=3)
+    ob_s, _ = single.reset(seed=3)
+    rng = np.random.default_rng(0)
+    ended = 0
+    for _ in range(40):
+        a = rng.integers(12, size=3)
+        ob_b, rew_b, term_b, trunc_b, info_b = batched.step(a)
+        ob_s, rew_s, term_s, trunc_s, info_s = single.step(a)
+        assert batched.observation_space.contains(ob_b)
+        for key in ob_s:
+            np.testing.assert_allclose(ob_b[key], ob_s[key], atol=1e-5)
+        np.testing.assert_allclose(rew_b, rew_s, atol=1e-4)
+        assert (term_b == term_s).all() and (trunc_b == trunc_s).all()
+        for key in ("steps", "executed_option", "shield_intervened"):
+            assert (info_b[f"_{key}"] == info_s[f"_{key}"]).all()
+            assert (info_b[key][info_b[f"_{key}"]] == info_s[key][info_s[f"_{key}"]]).all()
+        assert [code[t] for t in info_s["termination"]] == info_b["termination"].tolist()
+        if "final_obs" in info_s:
+            ended += 1
+            assert (info_b["_final_obs"] == info_s["_final_obs"]).all()
+            for i in np.flatnonzero(info_s["_final_obs"]):
+                for key in ob_s:
+                    np.testing.assert_allclose(info_b["final_obs"][i][key], info_s["final_obs"][i][key], atol=1e-5)
+                fin = info_s["final_info"]
+                assert info_b["final_info"]["steps"][i] == fin["steps"][i]
+                assert info_b["final_info"]["termination"][i] == code[fin["termination"][i]] > 0
+        else:
+            assert "final_obs" not in info_b
+    assert mode == AutoresetMode.NEXT_STEP or ended > 0

@@ -14,8 +14,8 @@ the episode ends; the reward is the sum over those steps and ``info["steps"]`` t
 ``options=OptionConfig(decision_period=0.1)`` steps 0.1 s at a time. The shield's mask is in
 the observation (``"action_mask"``, ``MultiBinary(12)``), in ``info["action_mask"]`` and from
 :meth:`HighwayOptionsGymEnv.action_masks` (the method sb3-contrib's ``MaskablePPO`` calls).
-``gymnasium.make_vec("sadrl/HighwayOptions-v0", num_envs=N)`` steps ``N`` of them in turn
-(:func:`options_vector_env`).
+``gymnasium.make_vec("sadrl/HighwayOptions-v0", num_envs=N)`` gives
+:class:`HighwayOptionsVectorEnv`, ``N`` of them in one batched simulator.
 
 Without ``bank=`` the views play the train split of the embedded default set. All take
 ``render_mode="rgb_array"`` (frames in the ego's frame of reference, :mod:`sadrl.envs.render`).
@@ -27,10 +27,11 @@ from __future__ import annotations
 import gymnasium as gym
 
 from sadrl.gym_views.highway import HighwayGymEnv, HighwayVectorEnv
-from sadrl.gym_views.options import HighwayOptionsGymEnv, options_vector_env
+from sadrl.gym_views.options import HighwayOptionsGymEnv
+from sadrl.gym_views.options_vector import HighwayOptionsVectorEnv
 from sadrl.gym_views.spaces import observation_space
 
-__all__ = ["HighwayGymEnv", "HighwayVectorEnv", "HighwayOptionsGymEnv", "options_vector_env", "GYM_ID",
+__all__ = ["HighwayGymEnv", "HighwayVectorEnv", "HighwayOptionsGymEnv", "HighwayOptionsVectorEnv", "GYM_ID",
            "OPTIONS_GYM_ID", "observation_space", "register"]
 
 GYM_ID = "sadrl/Highway-v0"
@@ -40,7 +41,7 @@ OPTIONS_GYM_ID = "sadrl/HighwayOptions-v0"
 def register() -> None:
     """Register ``sadrl/Highway-v0`` and ``sadrl/HighwayOptions-v0`` with gymnasium (once)."""
     for env_id, entry, vector in ((GYM_ID, "HighwayGymEnv", "HighwayVectorEnv"),
-                                  (OPTIONS_GYM_ID, "HighwayOptionsGymEnv", "options_vector_env")):
+                                  (OPTIONS_GYM_ID, "HighwayOptionsGymEnv", "HighwayOptionsVectorEnv")):
         if env_id not in gym.registry:
             gym.register(id=env_id, entry_point=f"sadrl.gym_views:{entry}",
                          vector_entry_point=f"sadrl.gym_views:{vector}")

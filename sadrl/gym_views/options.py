@@ -6,7 +6,6 @@ import gymnasium as gym
 import numpy as np
 import torch
 from gymnasium import spaces
-from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from torchrl.envs.utils import step_mdp
 
 from sadrl.envs.bank import ScenarioBank
@@ -20,7 +19,7 @@ from sadrl.modules.options import NUM_OPTIONS, OptionConfig
 from sadrl.modules.shield import ShieldConfig
 from sadrl.watch import option_text
 
-__all__ = ["HighwayOptionsGymEnv", "options_vector_env"]
+__all__ = ["HighwayOptionsGymEnv"]
 
 
 class HighwayOptionsGymEnv(gym.Env):
@@ -121,14 +120,3 @@ class HighwayOptionsGymEnv(gym.Env):
         probe["option"] = proposal
         return bool(self.rule(probe)["decision"][0])
 
-
-def options_vector_env(num_envs: int, autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
-                       seed: int = 0, **kwargs) -> SyncVectorEnv:
-    """``num_envs`` :class:`HighwayOptionsGymEnv` stepped one after another (seeds ``seed + i``).
-
-    Each sub-env's step runs its option until its own next decision, so the sub-envs cannot share
-    one batched simulator step; ``kwargs`` go to every sub-env.
-    """
-    bank = default_bank(kwargs.pop("bank", None))
-    fns = [lambda i=i: HighwayOptionsGymEnv(bank, seed=seed + i, **kwargs) for i in range(num_envs)]
-    return SyncVectorEnv(fns, autoreset_mode=autoreset_mode)
