@@ -48,8 +48,10 @@ def option_text(option: int, mask: torch.Tensor | None, intervened: bool, interv
 def record_episodes(policy: TensorDictModuleBase, bank: ScenarioBank, scenarios: list[int], *,
                     config: HighwayConfig | None = None, options: OptionConfig | None = None,
                     shield: ShieldConfig | None = None, device: torch.device | str | None = None,
-                    deterministic: bool = True, style: FrameStyle | None = None) -> tuple[list[list[np.ndarray]], list[str]]:
-    """Play ``policy`` once on each of ``scenarios`` (in one batch); every step drawn.
+                    deterministic: bool = True, style: FrameStyle | None = None,
+                    every: int = 1) -> tuple[list[list[np.ndarray]], list[str]]:
+    """Play ``policy`` once on each of ``scenarios`` (in one batch); every step drawn (with ``every=k``
+    every k-th step, from the first, and the last: fewer pictures, smaller files).
 
     Returns:
         The frames of each episode (its first state to its last, inclusive) and how each ended.
@@ -68,7 +70,7 @@ def record_episodes(policy: TensorDictModuleBase, bank: ScenarioBank, scenarios:
     mode = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
     with set_exploration_type(mode):
         td = env.reset()
-        for _ in range(int(bank.horizon.max()) + 1):
+        for step in range(int(bank.horizon.max()) + 1):
             td = env.step(run(td))
             nxt = td["next"]
             for i in range(B):
@@ -77,7 +79,9 @@ def record_episodes(policy: TensorDictModuleBase, bank: ScenarioBank, scenarios:
                 mask = td.get("action_mask", None)
                 text = option_text(nxt["executed_option"][i], None if mask is None else mask[i],
                                    bool(nxt["shield_intervened"][i]), int(nxt["shield_interventions"][i]))
-                frames[i].append(renderers[i].frame(int(td["state", "t"][i]), ego_pose(td["state"], i, config), text))
+                if step % every == 0:
+                    frames[i].append(renderers[i].frame(int(td["state", "t"][i]), ego_pose(td["state"], i, config),
+                                                        text))
                 if bool(nxt["done"][i]):
                     reason = Termination(int(nxt["termination"][i])).label
                     ended[i] = reason

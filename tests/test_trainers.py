@@ -87,14 +87,128 @@ def test_episode_statistics_count_decisions_per_episode_across_batches():
     assert stats.summary()["train/decisions_per_episode"] == pytest.approx(2.0)
 
 
+def wandb_records(run_folder):
+    """The records of an offline wandb run (``offline-run-*/run-<id>.wandb``: wandb's LevelDB-style log of
+    protobuf records, 32 KiB blocks of chunks with 7-byte headers after a 7-byte file header), by type."""
+    import struct
+
+    from wandb.proto import wandb_internal_pb2 as pb
+
+    data = next(run_folder.glob("run-*.wandb")).read_bytes()
+    assert data[:4] == b":W&B"
+    records, pos, chunk = {}, 7, b""
+    while pos + 7 <= len(data):
+        if 32768 - pos % 32768 < 7:  # a block's tail too short for a header is padding
+            pos += 32768 - pos % 32768
+            continue
+        _, size, kind = struct.unpack("<IHB", data[pos:pos + 7])
+        if size == kind == 0:
+            break
+        chunk, pos = chunk + data[pos + 7:pos + 7 + size], pos + 7 + size
+        if kind in (1, 4):  # a full record or the last chunk of one
+            record = pb.Record()
+            record.ParseFromString(chunk)
+            records.setdefault(record.WhichOneof("record_type"), []).append(record)
+            chunk = b""
+    return records
+
+
+def wandb_run(run_folder) -> dict:
+    """An offline run as read back: its name, group, job type, tags, config and history rows."""
+    import json
+
+    records = wandb_records(run_folder)
+    run = records["run"][0].run
+    config = {i.key: json.loads(i.value_json) for r in records["run"] for i in r.run.config.update}
+    rows = []
+    for record in records.get("history", []):
+        row = {}
+        for item in record.history.item:  # media are nested: ("test/episode", "path")
+            *outer, key = [item.key] if item.key else list(item.nested_key)
+            nested = row
+            for name in outer:
+                nested = nested.setdefault(name, {})
+            nested[key] = json.loads(item.value_json)
+        rows.append(row)
+    return {"name": run.display_name, "group": run.run_group, "job_type": run.job_type, "tags": list(run.tags),
+            "config": config, "rows": rows}
+
+
 def test_wandb_runs_offline_without_a_login(tmp_path, monkeypatch, capsys):
+    import json
+
     monkeypatch.setenv("WANDB_MODE", "offline")
     monkeypatch.delenv("WANDB_API_KEY", raising=False)
-    last = train(config(tmp_path, "collector.total_frames=640", "logger.backend=wandb"))
+    last = train(config(tmp_path, "collector.total_frames=640", "logger.backend=wandb", "seed=2", "optim.lr=0.001",
+                        "eval.interval_frames=320"))
     assert last["frames"] == 640
     runs = list((tmp_path / "runs" / "wandb").glob("offline-run-*"))
     assert len(runs) == 1 and list(runs[0].glob("*.wandb"))
-    assert "wandb sync" in capsys.readouterr().err
+    assert len([line for line in capsys.readouterr().err.splitlines() if "wandb sync" in line]) == 1
+    # Read back: the resolved config, the grouping keys, and at each test (320 and 640 frames) the
+    # figures, the episode video and the table per scenario type.
+    run = wandb_run(runs[0])
+    assert run["config"]["seed"] == 2 and run["config"]["optim"]["lr"] == 0.001
+    assert run["config"]["env"]["batch_size"] == 16 and run["config"]["logger"]["backend"] == "wandb"
+    assert (run["group"], run["job_type"], run["tags"]) == ("a2c", "a2c", ["random"])
+    media = [row for row in run["rows"] if "test/episode" in row]
+    assert [row["test/step"] for row in media] == [320, 640]
+    for row in media:
+        gif = runs[0] / "files" / row["test/episode"]["path"]
+        assert row["test/episode"]["_type"] == "video-file" and gif.read_bytes()[:6] == b"GIF89a"
+        table = json.loads((runs[0] / "files" / row["test/by_type"]["path"]).read_text())
+        assert table["columns"][:3] == ["type", "scenarios", "G"] and [r[:2] for r in table["data"]] == [
+            ["random", 8], ["all", 8]]
+    scalars = next(row for row in run["rows"] if row.get("test/step") == 640 and "test/share/goal_reached" in row)
+    assert table["data"][-1][2] == scalars["test/share/goal_reached"] == last["test/share/goal_reached"]
+
+
+def test_the_episode_video_and_the_table_per_type_leave_training_as_it_was(tmp_path):
+    import csv
+
+    from PIL import Image
+
+    weights = {}
+    for video in ("true", "false"):
+        train(config(tmp_path / video, "collector.total_frames=640", "logger.backend=csv", f"logger.video={video}",
+                     "logger.video_scenario=3", "eval.interval_frames=320", f"checkpoint.path={tmp_path}/{video}.pt"))
+        weights[video] = load_checkpoint(tmp_path / f"{video}.pt")["actor"]
+    assert all(torch.equal(weights["true"][k], weights["false"][k]) for k in weights["true"])
+    folder = next((tmp_path / "true" / "runs").iterdir())
+    gifs = sorted(p.name for p in (folder / "videos").glob("*.gif"))
+    assert gifs == ["test_episode_320.gif", "test_episode_640.gif"]
+    with Image.open(folder / "videos" / gifs[0]) as gif:
+        assert gif.n_frames > 5 and gif.size == (960, 288)
+    rows = list(csv.DictReader((folder / "test_by_type.csv").open()))
+    assert [(r["frames"], r["type"], r["scenarios"]) for r in rows] == [
+        ("320", "random", "8"), ("320", "all", "8"), ("640", "random", "8"), ("640", "all", "8")]
+    assert not list((tmp_path / "false").rglob("*.gif"))
+    with pytest.raises(ValueError, match="logger.video_scenario=8"):
+        train(config(tmp_path, "collector.total_frames=320", "logger.backend=csv", "logger.video_scenario=8"))
+
+
+def test_the_table_per_type_splits_the_test_split_by_scenario_type(tmp_path):
+    from sadrl.envs.metrics import Termination
+    from sadrl.evaluate import EvalResult
+    from sadrl.scenarios.building import build_synthetic_set
+    from sadrl.scenarios.cache import load_set
+    from sadrl.trainers.config import ScenariosConfig
+    from sadrl.trainers.media import by_type
+    from sadrl.trainers.setup import test_kinds
+
+    build_synthetic_set(tmp_path / "set", {"A": (1, 2), "cutout": (1, 1)}, seed=0, stream=None)
+    kinds = test_kinds(ScenariosConfig(source=str(tmp_path / "set")), load_set(tmp_path / "set", "test"))
+    assert kinds == ["A", "A", "cutout"]
+    assert test_kinds(ScenariosConfig(source=str(tmp_path / "set"), kinds=("cutout",)),
+                      load_set(tmp_path / "set", "test", kinds=["cutout"])) == ["cutout"]
+    goal, crash = int(Termination.GOAL_REACHED), int(Termination.COLLISION)
+    result = EvalResult(codes=torch.tensor([goal, crash, crash]), steps=torch.ones(3, dtype=torch.long),
+                        interventions=torch.zeros(3, dtype=torch.long), at_fault=torch.tensor([False, True, False]))
+    rows = {row[0]: row for row in by_type(result, kinds)}
+    # type, scenarios, G, collision, ..., at fault
+    assert rows["A"][:4] == ["A", 2, 0.5, 0.5] and rows["A"][-1] == 0.5
+    assert rows["cutout"][:4] == ["cutout", 1, 0.0, 1.0] and rows["cutout"][-1] == 0.0
+    assert rows["all"][1] == 3 and rows["all"][2] == pytest.approx(1 / 3)
 
 
 def test_ppo_smoke_run_takes_several_minibatch_steps(tmp_path):
@@ -262,6 +376,36 @@ def test_a_local_seed_sweep_runs_each_seed(tmp_path):
     done = subprocess.run(args, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     assert {load_checkpoint(tmp_path / f"a2c-seed{k}.pt")["frames"] for k in (0, 1)} == {320}
+
+
+def test_a_multirun_makes_one_wandb_run_and_one_checkpoint_folder_per_job(tmp_path):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "WANDB_MODE": "offline", "PYTHONPATH": os.pathsep.join([str(root), os.environ.get(
+        "PYTHONPATH", "")])}
+    env.pop("WANDB_API_KEY", None)
+    args = [sys.executable, "-m", "sadrl.trainers.a2c", "--multirun", "seed=0,1", "scenarios.source=random",
+            "env.batch_size=16", "env.compile=false", "collector.frames_per_batch=320", "collector.total_frames=320",
+            "logger.video=false", f"hydra.sweep.dir={tmp_path}/sweep"]
+    done = subprocess.run(args, capture_output=True, text=True, timeout=600, cwd=tmp_path, env=env)
+    assert done.returncode == 0, done.stderr[-2000:]
+    # Each job's checkpoint in its own output folder (the relative checkpoints/a2c.pt), the path said.
+    for job in (0, 1):
+        path = tmp_path / "sweep" / str(job) / "checkpoints" / "a2c.pt"
+        assert load_checkpoint(path)["frames"] == 320 and f"checkpoints to {path}" in done.stderr
+    assert not (tmp_path / "checkpoints").exists()
+    assert load_checkpoint(tmp_path / "sweep/1/checkpoints/a2c.pt")["run"]["name"].startswith("a2c__seed1__")
+    # Two wandb runs, one per seed, each with its own config; the upload hint once per run.
+    runs = [wandb_run(p) for p in sorted((tmp_path / "runs" / "wandb").glob("offline-run-*"))]
+    assert sorted(r["config"]["seed"] for r in runs) == [0, 1]
+    assert sorted(r["name"].split("__")[1] for r in runs) == ["seed0", "seed1"]
+    assert all(r["group"] == "a2c" and r["job_type"] == "a2c" for r in runs)
+    assert all(any(row.get("test/step") == 320 for row in r["rows"]) for r in runs)
+    assert done.stderr.count("wandb sync ") == 2
 
 
 def test_reward_settings_reach_the_training_env_and_frame_counts_are_whole(tmp_path):

@@ -7,7 +7,7 @@ defaults:
   - _self_
 threads: 1               # one core per seed
 checkpoint:
-  path: checkpoints/a2c-seed${seed}.pt
+  path: checkpoints/a2c-seed${seed}.pt   # inside the job's folder, multirun/<date>/<time>/seed<k>/
 hydra:
   launcher:
     n_jobs: 2

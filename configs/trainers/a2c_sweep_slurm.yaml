@@ -8,7 +8,7 @@ defaults:
 collector:
   total_frames: 1000000
 checkpoint:
-  path: checkpoints/a2c-seed${seed}.pt
+  path: checkpoints/a2c-seed${seed}.pt   # inside the job's folder, multirun/<date>/<time>/seed<k>/
 hydra:
   launcher:
     timeout_min: 120

@@ -21,7 +21,7 @@ from sadrl.scenarios.builders import make_bank
 from sadrl.scenarios.commonroad_read import read_commonroad
 from sadrl.scenarios.from_commonroad import scenario_from_commonroad
 
-__all__ = ["load_set", "write_cache"]
+__all__ = ["load_set", "split_kinds", "write_cache"]
 
 
 def _fingerprint(files: list[Path]) -> str:
@@ -54,6 +54,13 @@ def load_set(folder: str | os.PathLike, split: str = "train", kinds: list[str] |
     bank = make_bank([scenario_from_commonroad(read_commonroad(f), dt=dt) for f in files]).validate()
     write_cache(root, kinds, bank, dt)
     return bank
+
+
+def split_kinds(folder: str | os.PathLike, split: str = "train", kinds: list[str] | None = None) -> list[str]:
+    """The scenario type of each scenario of the bank :func:`load_set` reads (same arguments), in its order."""
+    root = Path(folder) / split
+    kinds = sorted(kinds or [p.name for p in root.iterdir() if p.is_dir()])
+    return [f.parent.name for f in _split_files(root, kinds)]
 
 
 def _split_files(root: Path, kinds: list[str]) -> list[Path]:

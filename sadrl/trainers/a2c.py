@@ -20,10 +20,11 @@ from sadrl.trainers.checkpoints import restore_training, resumed, save_checkpoin
 from sadrl.trainers.compose import command, config_text, typed
 from sadrl.trainers.config import A2CConfig, CriticSteps
 from sadrl.trainers.evaluation import crossed, test_due, test_figures
+from sadrl.trainers.media import log_test_media
 from sadrl.trainers.progress import Progress
 from sadrl.trainers.returns import decision_advantages
 from sadrl.trainers.run_logging import EpisodeStats, close_run, log_metrics, open_run, policy_statistics
-from sadrl.trainers.setup import make_collector, scenario_banks, start, train_env
+from sadrl.trainers.setup import make_collector, scenario_banks, start, test_kinds, train_env
 from sadrl.trainers.updates import decision_steps, gradient_step, shuffled_minibatches
 
 __all__ = ["main"]
@@ -36,6 +37,7 @@ def main(cfg: DictConfig | A2CConfig) -> dict:
     resume = resumed(cfg.resume, "a2c")
     frames = int(resume["frames"]) if resume else 0
     train_bank, test_bank = scenario_banks(cfg.scenarios)
+    test_types = test_kinds(cfg.scenarios, test_bank)  # the scenario type of each test scenario
     env, pilot = train_env(cfg, train_bank, resume, hierarchical=cfg.hierarchy)
 
     # The actor (options, or without the hierarchy steering rate and acceleration) and the critic.
@@ -54,7 +56,7 @@ def main(cfg: DictConfig | A2CConfig) -> dict:
         torch.set_rng_state(resume["rng"])
 
     # The logger, the collector of the frames left (running the policy: actor, decision rule, pilot).
-    run, logger = open_run(cfg.logger, "a2c", cfg.seed, resume)
+    run, logger = open_run(cfg, "a2c", resume)
     policy = hierarchical_policy(actor, pilot) if cfg.hierarchy else actor
     collector = make_collector(env, policy, cfg.collector, frames)
     stats = EpisodeStats(cfg.logger.window)
@@ -92,7 +94,9 @@ def main(cfg: DictConfig | A2CConfig) -> dict:
         stats.update(batch)
         log = {"frames": frames, **progress.rates(frames), **scalars, **stats.summary()}
         if test_due(before, frames, cfg):
-            log.update(test_figures(actor, test_bank, cfg, hierarchical=cfg.hierarchy))
+            figures, greedy = test_figures(actor, test_bank, cfg, hierarchical=cfg.hierarchy)
+            log.update(figures)
+            log_test_media(logger, run, frames, actor, test_bank, test_types, greedy, cfg, cfg.hierarchy)
         log_metrics(logger, log)
         progress.show(log)
         if crossed(before, frames, cfg.checkpoint.interval_frames):

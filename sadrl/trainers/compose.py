@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import os
+import sys
 import typing
 from typing import Callable, TypeVar
 
@@ -189,9 +190,27 @@ def config_error(error: BaseException) -> str | None:
     return " ".join(" ".join(lines).split())
 
 
+def _in_job_folder(cfg: DictConfig, prog: str) -> DictConfig:
+    """In a Hydra multirun, a relative ``checkpoint.path`` moved into the job's output folder (said in
+    one line on stderr), so that the jobs do not write over each other's checkpoints."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    hydra_cfg = HydraConfig.get()
+    try:
+        path = cfg.checkpoint.path
+    except OmegaConfBaseException:  # missing or unresolvable: main says which key
+        return cfg
+    if hydra_cfg.mode is RunMode.MULTIRUN and isinstance(path, str) and not os.path.isabs(path):
+        cfg.checkpoint.path = os.path.join(hydra_cfg.runtime.output_dir, path)
+        print(f"{prog}: job {hydra_cfg.job.num}: checkpoints to {cfg.checkpoint.path}", file=sys.stderr)
+    return cfg
+
+
 def command(algo: str, main: Callable[[DictConfig], dict]) -> None:
     """Run ``main`` as ``python -m sadrl.trainers.<algo> [key=value ...]``: Hydra composes
-    ``configs/trainers/<algo>.yaml`` (or ``--config-name``) with the overrides (``--help`` lists them).
+    ``configs/trainers/<algo>.yaml`` (or ``--config-name``) with the overrides (``--help`` lists them);
+    with ``--multirun`` each job's relative ``checkpoint.path`` lies in its output folder.
 
     A user error ends the command with one line ``sadrl.trainers.<algo>: MESSAGE`` on stderr
     (:mod:`sadrl.errors`) and a non-zero exit status (2 for a config that does not compose);
@@ -204,7 +223,7 @@ def command(algo: str, main: Callable[[DictConfig], dict]) -> None:
     prog = f"sadrl.trainers.{algo}"
 
     def run(cfg: DictConfig) -> None:
-        main(cfg)
+        main(_in_job_folder(cfg, prog))
 
     run.__module__ = prog  # Hydra names the job (its log, --help) after the task function's module
     task = exits_on_user_error(prog)(run)

@@ -179,6 +179,8 @@ class LoggerConfig:
         name: run names are ``<name>__seed<k>__<time>`` (None: the algorithm's name).
         dir: where runs are logged.
         window: episodes in the moving averages of the termination shares.
+        group: the wandb group (None: the trainer config's name); job type: the algorithm; tag: the training set.
+        video, video_scenario: at each test, a GIF of the episode on test scenario ``video_scenario`` (an index).
     """
 
     backend: LoggerBackend = LoggerBackend.wandb
@@ -186,18 +188,18 @@ class LoggerConfig:
     name: Optional[str] = None
     dir: str = "runs"
     window: int = 500
+    group: Optional[str] = None
+    video: bool = True
+    video_scenario: int = 0
 
     def __post_init__(self):
         _at_least(self, 1, "window")
+        _at_least(self, 0, "video_scenario")
 
 
 @dataclass(frozen=True)
 class EvalConfig:
-    """The evaluation on the test split during training.
-
-    Attributes:
-        interval_frames: every this many frames, and at the end.
-    """
+    """The evaluation on the test split during training: every ``interval_frames`` frames, and at the end."""
 
     interval_frames: Frames = 250_000
 
@@ -207,12 +209,8 @@ class EvalConfig:
 
 @dataclass(frozen=True)
 class CheckpointConfig:
-    """The checkpoints.
-
-    Attributes:
-        interval_frames: one every this many frames, and one at the end.
-        path: the file (each checkpoint replaces the last).
-    """
+    """The checkpoints: one every ``interval_frames`` frames and one at the end, to the file ``path`` (each
+    replaces the last; in a Hydra multirun a relative ``path`` lies in the job's output folder)."""
 
     interval_frames: Frames = 250_000
     path: str = MISSING

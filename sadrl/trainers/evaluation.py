@@ -3,9 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
 from sadrl.envs.bank import ScenarioBank
 from sadrl.trainers.config import TrainerConfig
+
+if TYPE_CHECKING:
+    from sadrl.evaluate import EvalResult
 
 __all__ = ["crossed", "test_due", "test_figures"]
 
@@ -21,16 +25,17 @@ def test_due(before: int, after: int, cfg: TrainerConfig) -> bool:
     return crossed(before, after, cfg.eval.interval_frames) or after >= cfg.collector.total_frames
 
 
-def test_figures(policy, bank: ScenarioBank, cfg: TrainerConfig, hierarchical: bool = True) -> dict:
+def test_figures(policy, bank: ScenarioBank, cfg: TrainerConfig, hierarchical: bool = True) -> tuple[dict, EvalResult]:
     """The test split's figures for the high-level ``policy`` with the run's env, options and shield:
     greedy under ``test/`` (``test/share/goal_reached`` is G) and with the policy sampling under
-    ``test/sampled/``."""
+    ``test/sampled/``; and the greedy evaluation's result (per scenario)."""
     from sadrl.evaluate import evaluate
 
-    out = {}
+    out, results = {}, []
     for prefix, deterministic in (("test/", True), ("test/sampled/", False)):
         result = evaluate(policy, bank, batch_size=cfg.env.batch_size, device=cfg.device,
                           config=dataclasses.replace(cfg.env, compile=False), options=cfg.options,
                           shield=cfg.shield, hierarchical=hierarchical, deterministic=deterministic)
         out.update({f"{prefix}{k}": v for k, v in result.summary().items()})
-    return out
+        results.append(result)
+    return out, results[0]

@@ -28,10 +28,11 @@ from sadrl.trainers.compose import command, config_text, typed
 from sadrl.trainers.config import QRDQNConfig
 from sadrl.trainers.evaluation import crossed, test_due, test_figures
 from sadrl.trainers.losses import QRDQNLoss
+from sadrl.trainers.media import log_test_media
 from sadrl.trainers.progress import Progress
 from sadrl.trainers.returns import decision_transitions
 from sadrl.trainers.run_logging import EpisodeStats, close_run, log_metrics, open_run
-from sadrl.trainers.setup import make_collector, scenario_banks, start, train_env
+from sadrl.trainers.setup import make_collector, scenario_banks, start, test_kinds, train_env
 from sadrl.trainers.updates import gradient_step
 
 __all__ = ["main"]
@@ -44,6 +45,7 @@ def main(cfg: DictConfig | QRDQNConfig) -> dict:
     resume = resumed(cfg.resume, "qrdqn")
     frames = int(resume["frames"]) if resume else 0
     train_bank, test_bank = scenario_banks(cfg.scenarios)
+    test_types = test_kinds(cfg.scenarios, test_bank)  # the scenario type of each test scenario
     env, pilot = train_env(cfg, train_bank, resume)
 
     # The Q-network and its explorer, epsilon-greedy over the allowed options.
@@ -66,7 +68,7 @@ def main(cfg: DictConfig | QRDQNConfig) -> dict:
     # The replay buffer, the logger, the collector of the frames left (Q-network, explorer, decision rule, pilot).
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.buffer.size, device=env.device),
                                     batch_size=cfg.buffer.batch_size)
-    run, logger = open_run(cfg.logger, "qrdqn", cfg.seed, resume)
+    run, logger = open_run(cfg, "qrdqn", resume)
     collector = make_collector(env, hierarchical_policy(TensorDictSequential(qnet, explore), pilot), cfg.collector,
                                frames)
     stats = EpisodeStats(cfg.logger.window)
@@ -100,7 +102,9 @@ def main(cfg: DictConfig | QRDQNConfig) -> dict:
         log = {"frames": frames, **progress.rates(frames), **scalars, "train/epsilon": float(explore.eps),
                **stats.summary()}
         if test_due(before, frames, cfg):
-            log.update(test_figures(qnet, test_bank, cfg))
+            figures, greedy = test_figures(qnet, test_bank, cfg)
+            log.update(figures)
+            log_test_media(logger, run, frames, qnet, test_bank, test_types, greedy, cfg, True)
         log_metrics(logger, log)
         progress.show(log)
         if crossed(before, frames, cfg.checkpoint.interval_frames):

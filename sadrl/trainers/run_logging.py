@@ -1,7 +1,8 @@
 """What a training run logs: the run's name, the logger (wandb, CSV or none), episode statistics.
 
 Scalars go under ``train/`` (losses, termination shares of the last training episodes), ``test/``
-(the test split, :mod:`sadrl.trainers.evaluation`) and ``time/`` (throughput), one row per update.
+(the test split, :mod:`sadrl.trainers.evaluation`; its video and table: :mod:`sadrl.trainers.media`) and
+``time/`` (throughput), one row per update.
 """
 
 from __future__ import annotations
@@ -17,38 +18,62 @@ import torch
 from tensordict import TensorDictBase
 
 from sadrl.envs.metrics import REASONS, Termination
-from sadrl.trainers.config import LoggerBackend, LoggerConfig
+from sadrl.trainers.config import LoggerBackend, LoggerConfig, TrainerConfig
 
 __all__ = ["open_run", "close_run", "make_logger", "log_metrics", "EpisodeStats", "policy_statistics"]
 
 
-def open_run(cfg: LoggerConfig, algo: str, seed: int, resume: dict | None) -> tuple[dict, object]:
+def open_run(cfg: TrainerConfig, algo: str, resume: dict | None) -> tuple[dict, object]:
     """``(run, logger)``: the logged run, the one resumed (same backend) or ``<name>__seed<k>__<time>``
-    under ``cfg.dir``, and its logger (None for ``none``)."""
-    if resume and resume.get("run", {}).get("backend") == cfg.backend.name:
+    under ``cfg.logger.dir``, and its logger (None for ``none``).
+
+    A wandb run holds the resolved config and is grouped by ``logger.group`` (default: the
+    trainer config's name, e.g. ``a2c_gpu``; ``algo`` outside the command), its job type is
+    ``algo`` and its tag the training set (:func:`~sadrl.trainers.setup.training_set`).
+    """
+    log = cfg.logger
+    if resume and resume.get("run", {}).get("backend") == log.backend.name:
         run = dict(resume["run"])
     else:
-        name = f"{cfg.name or algo}__seed{seed}__{time.strftime('%Y%m%d-%H%M%S')}"
-        run = {"backend": cfg.backend.name, "name": name, "dir": str(Path(cfg.dir).resolve())}
-    logger = make_logger(dataclasses.replace(cfg, dir=run["dir"]), run["name"], run.get("id"))
-    if logger is not None and cfg.backend is LoggerBackend.wandb:
+        name = f"{log.name or algo}__seed{cfg.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
+        run = {"backend": log.backend.name, "name": name, "dir": str(Path(log.dir).resolve())}
+    init = {}
+    if log.backend is LoggerBackend.wandb:
+        from omegaconf import OmegaConf
+
+        from sadrl.trainers.setup import training_set
+
+        init = {"config": OmegaConf.to_container(OmegaConf.structured(cfg), enum_to_str=True),
+                "group": log.group or _config_name() or algo, "job_type": algo,
+                "tags": [training_set(cfg.scenarios)]}
+    logger = make_logger(dataclasses.replace(log, dir=run["dir"]), run["name"], run.get("id"), **init)
+    if logger is not None and log.backend is LoggerBackend.wandb:
         run["id"] = logger.experiment.id
     return run, logger
 
 
+def _config_name() -> str | None:
+    """The config the trainer command composed (``--config-name``), or None outside it."""
+    from hydra.core.hydra_config import HydraConfig
+
+    return HydraConfig.get().job.config_name if HydraConfig.initialized() else None
+
+
 def close_run(logger, run: dict) -> None:
-    """Finish the logged run (wandb writes its last files)."""
+    """Finish the logged run (wandb writes its last files and says how to upload an offline run)."""
     if logger is not None and run["backend"] == LoggerBackend.wandb.name:
         logger.experiment.finish()
 
 
-def make_logger(cfg: LoggerConfig, name: str, run_id: str | None = None):
+def make_logger(cfg: LoggerConfig, name: str, run_id: str | None = None, **init):
     """A TorchRL logger for ``cfg.backend`` (``wandb``, ``csv``) or None for ``none``.
 
     The CSV logger appends to ``cfg.dir/name`` when it exists (a resumed run); wandb continues
-    the run ``run_id`` when given (``resume="allow"``). wandb runs offline unless
+    the run ``run_id`` when given (``resume="allow"``), with ``init`` passed to ``wandb.init``
+    (``config``, ``group``, ``job_type``, ``tags``). wandb runs offline unless
     ``WANDB_MODE=online``, and with no login (``WANDB_API_KEY`` or an entry in the netrc file) it
-    says so in one line and runs offline too, so a run never waits.
+    says so in one line and runs offline too, so a run never waits; an offline run ends with
+    wandb's own line on how to upload it (``wandb sync``).
     """
     if cfg.backend is LoggerBackend.none:
         return None
@@ -59,17 +84,17 @@ def make_logger(cfg: LoggerConfig, name: str, run_id: str | None = None):
     from torchrl.record.loggers import WandbLogger
 
     online = os.environ.get("WANDB_MODE") == "online"
-    offline = f"offline run under {cfg.dir}/wandb; upload it with `wandb sync {cfg.dir}/wandb/offline-run-*`"
     if online and not _wandb_login():
         online = False
         os.environ["WANDB_MODE"] = "offline"
-        print(f"wandb: WANDB_MODE=online but no wandb login (WANDB_API_KEY or `wandb login`): {offline}",
-              file=sys.stderr)
+        print(f"wandb: WANDB_MODE=online but no wandb login (WANDB_API_KEY or `wandb login`): offline run under "
+              f"{cfg.dir}/wandb", file=sys.stderr)
     elif not online:
         os.environ.setdefault("WANDB_MODE", "offline")
-        print(f"wandb: {offline}", file=sys.stderr)
     Path(cfg.dir).mkdir(parents=True, exist_ok=True)
-    return WandbLogger(exp_name=name, offline=not online, save_dir=str(cfg.dir), project=cfg.project, id=run_id)
+    # log_env_packages=False: TorchRL would write the package versions over the config's ``env`` key.
+    return WandbLogger(exp_name=name, offline=not online, save_dir=str(cfg.dir), project=cfg.project, id=run_id,
+                       log_env_packages=False, **init)
 
 
 def _wandb_login() -> bool:

@@ -10,7 +10,7 @@ from torchrl.collectors import Collector
 from sadrl.envs.bank import ScenarioBank
 from sadrl.trainers.config import CollectorConfig, ScenariosConfig, TrainerConfig
 
-__all__ = ["start", "scenario_banks", "train_env", "make_collector"]
+__all__ = ["start", "scenario_banks", "test_kinds", "training_set", "train_env", "make_collector"]
 
 
 def _check_device(device: str) -> None:
@@ -49,6 +49,23 @@ def scenario_banks(cfg: ScenariosConfig) -> tuple[ScenarioBank, ScenarioBank]:
     if cfg.count:  # the first scenarios of each split (e.g. one, for the overfitting test)
         banks = [bank[: cfg.count] for bank in banks]
     return banks[0], banks[1]
+
+
+def test_kinds(cfg: ScenariosConfig, bank: ScenarioBank) -> list[str]:
+    """The scenario type of each scenario of the test ``bank`` :func:`scenario_banks` gives for ``cfg``
+    (``random`` for random traffic)."""
+    if cfg.source == "random":
+        return ["random"] * bank.batch_size[0]
+    from sadrl.scenarios.building import default_set_dir
+    from sadrl.scenarios.cache import split_kinds
+
+    folder = default_set_dir() if cfg.source == "default" else Path(cfg.source)
+    return split_kinds(folder, cfg.test_split, list(cfg.kinds) if cfg.kinds else None)[: bank.batch_size[0]]
+
+
+def training_set(cfg: ScenariosConfig) -> str:
+    """The name of the set trained on: ``default``, ``random`` or the set folder's name."""
+    return cfg.source if cfg.source in ("default", "random") else Path(cfg.source).resolve().name
 
 
 def train_env(cfg: TrainerConfig, bank: ScenarioBank, resume: dict | None, hierarchical: bool = True):
