@@ -256,15 +256,15 @@ def _watch(args: argparse.Namespace) -> int:
         raise UserError(str(e)) from e
     if not hierarchical:
         raise UserError(f"{args.policy}: a continuous-control checkpoint; watch plays option policies")
-    episodes, ended = record_episodes(policy, bank, picks, device=args.device)
+    episodes, ended = record_episodes(policy, bank, picks, device=args.device, every=args.every)
     frames = tile(episodes, args.columns) if len(episodes) > 1 else episodes[0]
     try:
-        write_video(frames[:: args.every], out, fps=10.0 / args.every)
+        write_video(frames, out, fps=10.0 / args.every)
     except ImportError as e:
         raise UserError(str(e)) from e
     for k, how in zip(picks, ended):
         print(f"scenario {k}: {how}")
-    print(f"wrote {out} ({len(frames[:: args.every])} frames)")
+    print(f"wrote {out} ({len(frames)} frames)")
     return 0
 
 

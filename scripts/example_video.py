@@ -39,8 +39,8 @@ def main(argv: list[str] | None = None) -> int:
     if not passed:
         print("no test scenario passed: nothing to show", file=sys.stderr)
         return 1
-    episodes, ended = record_episodes(policy, bank, [passed[0]])
-    out = write_video(episodes[0][::2], args.output, fps=5.0)
+    episodes, ended = record_episodes(policy, bank, [passed[0]], every=2)
+    out = write_video(episodes[0], args.output, fps=5.0)
     print(f"scenario {passed[0]}: {ended[0]}; wrote {out} ({out.stat().st_size // 1024} KB)")
     return 0
 
