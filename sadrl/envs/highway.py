@@ -10,7 +10,6 @@ single environments with seeds ``k, k + 1, ..., k + B - 1``.
 from __future__ import annotations
 
 import math
-from collections import OrderedDict
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -24,37 +23,11 @@ from sadrl.envs.config import HighwayConfig
 from sadrl.envs.dynamics import rk4_step
 from sadrl.envs.geometry import wrap_angle
 from sadrl.envs.metrics import Termination, collides, offroad, termination_code, termination_reward
-from sadrl.envs.road import Road, offsets_on_lanes, project_onto_lanes, project_points, track_lane_coordinates
+from sadrl.envs.road import Road, cached_lane_coordinates, offsets_on_lanes, project_onto_lanes, project_points
 from sadrl.envs.state import EgoState, HighwayState
 from sadrl.envs.traffic import build_traffic_index, collision_candidates, lane_neighbors
 
 __all__ = ["HighwayEnv"]
-
-
-
-#: Recent results of :func:`track_lane_coordinates`, keyed by the bank tensors they came from.
-_LANE_COORDS: OrderedDict = OrderedDict()
-_LANE_COORDS_SIZE = 2
-
-
-def _lane_coordinates(road: Road, bank: ScenarioBank, window: int):
-    """Other vehicles' lane coordinates, reused when the same bank tensors come again.
-
-    Environments built one after another on the same bank (the scenario checks build several)
-    track the recordings once. The key is each tensor's storage, version counter (bumped by
-    every in-place change), shape and device; the entry holds the tensors themselves, so a key
-    cannot be reused by a new tensor at a freed address.
-    """
-    tensors = (bank.veh_x, bank.veh_y, bank.veh_valid, bank.ref_lane, bank.lane_xy, bank.lane_width, bank.lane_valid)
-    key = tuple((t.data_ptr(), t._version, tuple(t.shape), str(t.device)) for t in tensors) + (window,)
-    if key in _LANE_COORDS:
-        _LANE_COORDS.move_to_end(key)
-        return _LANE_COORDS[key][1]
-    out = track_lane_coordinates(road, bank.ref_lane, bank.veh_x, bank.veh_y, bank.veh_valid, window)
-    _LANE_COORDS[key] = (tensors, out)
-    while len(_LANE_COORDS) > _LANE_COORDS_SIZE:
-        _LANE_COORDS.popitem(last=False)
-    return out
 
 
 def _hash32(x: Tensor) -> Tensor:
@@ -115,6 +88,9 @@ class HighwayEnv(EnvBase):
         self._prepare(self.bank)
         self._make_specs()
         self._fixed: Tensor | None = None
+        #: Where resets get their scenarios instead (``source.draw(env, which)`` refills the bank's
+        #: rows and returns them; e.g. :class:`sadrl.scenarios.stream.ScenarioStream`); None: the bank.
+        self.source = None
         self._seeds = torch.zeros(batch_size, dtype=torch.long, device=self.device)
         self._episodes = torch.zeros(batch_size, dtype=torch.long, device=self.device)
         self.set_seed(seed)
@@ -134,20 +110,12 @@ class HighwayEnv(EnvBase):
         seg_len = max(self._road.min_segment_length(), 1e-3)
         fastest = float(bank.veh_v.masked_fill(~bank.veh_valid, 0).abs().max()) if N else 0.0
         k_veh = math.ceil(max(fastest, 1.0) * 1.25 * float(bank.dt.max()) / seg_len) + 1
-        veh_s, veh_d, veh_lane = _lane_coordinates(self._road, bank, k_veh)
+        veh_s, veh_d, veh_lane = cached_lane_coordinates(self._road, bank, k_veh)
         vp = self.config.vehicle
         self._traffic = build_traffic_index(
             bank.veh_x, bank.veh_y, bank.veh_yaw, bank.veh_v, bank.veh_valid, bank.veh_length, bank.veh_width,
             veh_s, veh_d, veh_lane, bank.num_lanes, 0.5 * math.hypot(vp.length, vp.width))
         self._T = T
-        # The ego's initial box centre -> rear axle (the KS reference point); lane hints.
-        b = self.config.vehicle.b
-        cx, cy = bank.ego_x, bank.ego_y
-        init = project_points(self._road, scen, cx[:, None], cy[:, None])
-        self._hint0 = init.segment[:, 0]  # (S, L)
-        ego0 = EgoState(x=cx - b * torch.cos(bank.ego_yaw), y=cy - b * torch.sin(bank.ego_yaw),
-                        steer=torch.zeros_like(cx), v=bank.ego_v, yaw=bank.ego_yaw)
-        self._ego0 = EgoState(*(f.to(torch.float32) for f in ego0))  # fields (S,)
         # Segments examined each step around the last step's segment: enough for one step
         # of travel at top speed.
         travel = self.config.vehicle.v_max * float(bank.dt.max())
@@ -160,10 +128,20 @@ class HighwayEnv(EnvBase):
         w = self.config.reward
         self._weights = torch.tensor(
             [0.0, w.goal_reached, w.collision, w.timeout, w.standstill, w.offroad], device=self.device)
-        # A reset only gathers: the observation at step 0 depends on the scenario alone.
-        ev = self._evaluate(scen, torch.zeros_like(scen), self._ego0, torch.zeros_like(self._ego0.v), self._hint0,
-                            self._window_centre)
-        self._obs0 = {k: ev[k] for k in ("ego", "neighbors", "goal", "hint", "s")}
+        self._ego0, self._hint0, self._obs0 = self._starts(scen)
+
+    def _starts(self, scen: Tensor) -> tuple[EgoState, Tensor, dict[str, Tensor]]:
+        """The KS start state (fields ``(len(scen),)``), lane hints and step-0 observation of scenarios ``scen``.
+
+        A reset only gathers these: the observation at step 0 depends on the scenario alone.
+        """
+        b, bank = self.config.vehicle.b, self.bank
+        cx, cy, yaw = bank.ego_x[scen], bank.ego_y[scen], bank.ego_yaw[scen]  # the box centre -> the rear axle
+        hint0 = project_points(self._road, scen, cx[:, None], cy[:, None]).segment[:, 0]  # (len(scen), L)
+        ego0 = EgoState(*(f.to(torch.float32) for f in (
+            cx - b * torch.cos(yaw), cy - b * torch.sin(yaw), torch.zeros_like(cx), bank.ego_v[scen], yaw)))
+        ev = self._evaluate(scen, torch.zeros_like(scen), ego0, torch.zeros_like(ego0.v), hint0, self._window_centre)
+        return ego0, hint0, {k: ev[k] for k in ("ego", "neighbors", "goal", "hint", "s")}
 
     def _make_specs(self) -> None:
         B, L = self.batch_size, self.bank.num_lanes
@@ -210,7 +188,8 @@ class HighwayEnv(EnvBase):
 
     def stream_state(self) -> dict[str, Tensor]:
         """Where the sub-envs' scenario streams are (their seeds and episode counters), to save."""
-        return {"seeds": self._seeds.clone(), "episodes": self._episodes.clone()}
+        source = {} if self.source is None else {"source": self.source.state_dict()}
+        return {"seeds": self._seeds.clone(), "episodes": self._episodes.clone(), **source}
 
     def load_stream_state(self, state: dict[str, Tensor]) -> None:
         """Continue the streams where :meth:`stream_state` left them."""
@@ -218,6 +197,14 @@ class HighwayEnv(EnvBase):
             raise ValueError(f"stream state of {state['seeds'].shape[0]} sub-envs, this env has {self.batch_size[0]}")
         self._seeds = state["seeds"].to(self.device).clone()
         self._episodes = state["episodes"].to(self.device).clone()
+        if self.source is not None and "source" in state:
+            self.source.load_state_dict(state["source"], self)
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        """Close the env and its scenario source (a collector's ``shutdown`` closes its env)."""
+        if self.source is not None:
+            self.source.close()
+        super().close(raise_if_closed=raise_if_closed)
 
     # -------------------------------------------------------------- scenarios
     def fix_scenarios(self, scenarios: Tensor | list[int] | None) -> None:
@@ -235,6 +222,8 @@ class HighwayEnv(EnvBase):
         """Scenario for each sub-env in ``which`` (long indices); advances their streams."""
         if self._fixed is not None:
             return self._fixed[which]
+        if self.source is not None:
+            return self.source.draw(self, which)
         h = _hash32(_hash32(self._seeds[which]) ^ _hash32(self._episodes[which] + 0x5BD1E995))
         self._episodes[which] += 1
         return h % self.bank.batch_size[0]

@@ -8,16 +8,18 @@ trajectories, the ego's initial state).
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import torch
 from torch import Tensor
 
+from sadrl.envs.bank import ScenarioBank
 from sadrl.envs.geometry import project_to_segments, wrap_angle
 
 __all__ = ["Road", "LaneProjection", "project_onto_lanes", "offsets_on_lanes", "nearest_segments", "project_points",
-           "track_lane_coordinates"]
+           "track_lane_coordinates", "cached_lane_coordinates"]
 
 # Columns of Road.segments.
 _AX, _AY, _UX, _UY, _LEN, _S0, _W0, _W1, _HEAD, _CURV = range(10)
@@ -276,3 +278,28 @@ def track_lane_coordinates(road: Road, ref_lane: Tensor, x: Tensor, y: Tensor, v
         out_s.append(proj.s.gather(-1, ref)[..., 0])
         out_d.append(proj.d.gather(-1, ref)[..., 0])
     return torch.stack(out_s, -1), torch.stack(out_d, -1), torch.stack(out_lane, -1)
+
+
+#: Recent results of :func:`track_lane_coordinates`, keyed by the bank tensors they came from.
+_LANE_COORDS: OrderedDict = OrderedDict()
+_LANE_COORDS_SIZE = 2
+
+
+def cached_lane_coordinates(road: Road, bank: ScenarioBank, window: int):
+    """Other vehicles' lane coordinates, reused when the same bank tensors come again.
+
+    Environments built one after another on the same bank (the scenario checks build several)
+    track the recordings once. The key is each tensor's storage, version counter (bumped by
+    every in-place change), shape and device; the entry holds the tensors themselves, so a key
+    cannot be reused by a new tensor at a freed address.
+    """
+    tensors = (bank.veh_x, bank.veh_y, bank.veh_valid, bank.ref_lane, bank.lane_xy, bank.lane_width, bank.lane_valid)
+    key = tuple((t.data_ptr(), t._version, tuple(t.shape), str(t.device)) for t in tensors) + (window,)
+    if key in _LANE_COORDS:
+        _LANE_COORDS.move_to_end(key)
+        return _LANE_COORDS[key][1]
+    out = track_lane_coordinates(road, bank.ref_lane, bank.veh_x, bank.veh_y, bank.veh_valid, window)
+    _LANE_COORDS[key] = (tensors, out)
+    while len(_LANE_COORDS) > _LANE_COORDS_SIZE:
+        _LANE_COORDS.popitem(last=False)
+    return out
