@@ -45,8 +45,8 @@ def _whole(owner: object, least: int, *names: str) -> None:
 
 
 def _at_least(owner: object, least: float, *names: str) -> None:
-    for name in names:
-        if not getattr(owner, name) >= least:
+    for name in names:  # None (an optional field unset) passes
+        if getattr(owner, name) is not None and not getattr(owner, name) >= least:
             raise ValueError(f"{type(owner).__name__}.{name} must be >= {least}, got {getattr(owner, name)!r}")
 
 
@@ -70,11 +70,13 @@ class ScenariosConfig:
     """The scenarios trained and tested on.
 
     Attributes:
-        source: ``default`` (the embedded set, built on first use), ``random`` (random traffic) or
-            a scenario set folder.
+        source: ``default`` (the embedded set, built on first use), ``random`` (random traffic), a
+            scenario set folder or ``stream`` (a fresh scenario at every reset, :mod:`sadrl.scenarios.stream`).
         train_split, test_split: the set's splits to train and to test on.
         kinds: keep these scenario types of the set (e.g. ``[A, B, cutout]``); None: all.
         count: the first scenarios of each split only (e.g. 1: the overfitting test); None: all.
+        test_source: a set folder whose test split is the test bank; None: the source's (``stream``: the default set's).
+        stream_workers: processes generating the stream's scenarios ahead (None: one per core; 0: none).
     """
 
     source: str = "default"
@@ -82,12 +84,14 @@ class ScenariosConfig:
     test_split: str = "test"
     kinds: Optional[tuple[str, ...]] = None
     count: Optional[int] = None
+    test_source: Optional[str] = None
+    stream_workers: Optional[int] = None
 
     def __post_init__(self):
         if not self.source:
-            raise ValueError("ScenariosConfig.source must be set (default, random or a scenario set folder)")
-        if self.count is not None:
-            _at_least(self, 1, "count")
+            raise ValueError("ScenariosConfig.source must be set (default, random, stream or a scenario set folder)")
+        _at_least(self, 1, "count")
+        _at_least(self, 0, "stream_workers")
 
 
 @dataclass(frozen=True)
@@ -193,11 +197,7 @@ class LoggerConfig:
 
 @dataclass(frozen=True)
 class EvalConfig:
-    """The evaluation on the test split during training.
-
-    Attributes:
-        interval_frames: every this many frames, and at the end.
-    """
+    """The evaluation on the test split during training, every ``interval_frames`` frames and at the end."""
 
     interval_frames: Frames = 250_000
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import torch
@@ -29,14 +30,22 @@ def start(cfg: TrainerConfig) -> None:
     torch.set_num_threads(cfg.threads)
 
 
-def scenario_banks(cfg: ScenariosConfig) -> tuple[ScenarioBank, ScenarioBank]:
+def scenario_banks(cfg: ScenariosConfig) -> tuple[ScenarioBank | None, ScenarioBank]:
     """``(train, test)`` banks for ``cfg``: the default set, a random-traffic bank, or a set folder.
 
-    ``kinds`` keeps those scenario types of the set, ``count`` the first scenarios of each split.
+    ``kinds`` keeps those scenario types of the set, ``count`` the first scenarios of each split;
+    ``test_source`` (a set folder) gives the test split instead. The stream (``source=stream``) has no
+    train bank (None) and tests on the default set's test split unless ``test_source`` names one.
     """
     from sadrl.scenarios.building import ensure_default_set
     from sadrl.scenarios.cache import load_set
 
+    test_source = cfg.test_source
+    if test_source and test_source not in ("default", "random") and not Path(test_source).is_dir():
+        raise FileNotFoundError(f"scenarios.test_source: {test_source} is not a scenario set folder")
+    if test_source or cfg.source == "stream":
+        test = scenario_banks(dataclasses.replace(cfg, source=test_source or "default", test_source=None))[1]
+        return None if cfg.source == "stream" else scenario_banks(dataclasses.replace(cfg, test_source=None))[0], test
     if cfg.source == "random":
         from sadrl.scenarios.builders import random_traffic_bank
 
@@ -51,21 +60,36 @@ def scenario_banks(cfg: ScenariosConfig) -> tuple[ScenarioBank, ScenarioBank]:
     return banks[0], banks[1]
 
 
-def train_env(cfg: TrainerConfig, bank: ScenarioBank, resume: dict | None, hierarchical: bool = True):
+def train_env(cfg: TrainerConfig, bank: ScenarioBank | None, resume: dict | None, hierarchical: bool = True):
     """``(env, pilot)`` on the train split: the hierarchical env (options, pilot, shield) or, with
     ``hierarchical=False``, the plain env the policy controls directly (no pilot: None).
 
     A resumed run's env continues its streams from the checkpoint; one without them (an older
-    format) gets streams that differ from the start's.
+    format) gets streams that differ from the start's. With ``scenarios.source=stream`` (``bank``
+    None) the env takes a fresh scenario at every reset (:class:`~sadrl.scenarios.stream.ScenarioStream`,
+    the env's ``source``); closing the env (the collector's ``shutdown``) stops the stream's workers.
     """
     from sadrl.envs.highway import HighwayEnv
     from sadrl.modules.hierarchy import make_env
 
     seed = cfg.seed + (resume["frames"] if resume and "env" not in resume else 0)
+    stream = None
+    if cfg.scenarios.source == "stream":
+        from sadrl.scenarios.stream import ScenarioStream
+
+        stream = ScenarioStream(cfg.seed, workers=cfg.scenarios.stream_workers)
+        # The collector's first reset takes the resumed position's scenarios, which the checkpoint's rows reuse.
+        if resume and "source" in resume.get("env", {}):
+            stream.position = int(resume["env"]["source"]["position"])
+        bank = stream.placeholder(cfg.env.batch_size)
     if hierarchical:
-        return make_env(bank, batch_size=cfg.env.batch_size, device=cfg.device, config=cfg.env, seed=seed,
-                        options=cfg.options, shield=cfg.shield)
-    return HighwayEnv(bank, batch_size=cfg.env.batch_size, config=cfg.env, device=cfg.device, seed=seed), None
+        env, pilot = make_env(bank, batch_size=cfg.env.batch_size, device=cfg.device, config=cfg.env, seed=seed,
+                              options=cfg.options, shield=cfg.shield)
+    else:
+        env, pilot = HighwayEnv(bank, batch_size=cfg.env.batch_size, config=cfg.env, device=cfg.device, seed=seed), None
+    if stream is not None:
+        stream.attach(getattr(env, "base_env", env))
+    return env, pilot
 
 
 def make_collector(env, policy, cfg: CollectorConfig, frames: int) -> Collector:
