@@ -54,6 +54,7 @@ def test_a_set_follows_the_umask(built):
     assert {mode(p) for p in files} == {0o644} and {mode(p) for p in folders} == {0o755}
 
 
+@pytest.mark.slow
 def test_the_same_seed_builds_the_same_files(built, tmp_path):
     out, _ = built
     again = tmp_path / "again"
@@ -229,6 +230,7 @@ def test_cli_build_from_a_folder_skips_or_with_strict_stops(recordings_with_a_br
     assert not (tmp_path / "strict").exists()
 
 
+@pytest.mark.slow
 def test_cli_build_and_the_default_set(tmp_path, monkeypatch, capsys):
     assert main(["scenarios", "build", "A", "--out", str(tmp_path / "a"), "--train", "1", "--test", "1"]) == 0
     assert "a/train/A: 1 scenarios" in capsys.readouterr().out
@@ -240,6 +242,7 @@ def test_cli_build_and_the_default_set(tmp_path, monkeypatch, capsys):
     assert ds.ensure_default_set(stream=None) == folder  # built once
 
 
+@pytest.mark.slow
 def test_a_naturalistic_part_builds_and_counts_easy_ones(tmp_path):
     manifest = ds.build_synthetic_set(tmp_path / "nat", {"naturalistic": (2, 1)}, seed=0, stream=None)
     stats = manifest["splits"]["train"]["naturalistic"]
@@ -248,6 +251,7 @@ def test_a_naturalistic_part_builds_and_counts_easy_ones(tmp_path):
     assert set(ds.DEFAULT_SIZES) == {"A", "B", "cutout", "naturalistic"}
 
 
+@pytest.mark.slow
 def test_a_wes_set_holds_easy_scenarios_at_the_stated_share(tmp_path):
     from sadrl.scenarios.building import build_synthetic_set
     from sadrl.scenarios.cache import load_set

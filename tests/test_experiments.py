@@ -28,6 +28,7 @@ runs:
 """
 
 
+@pytest.mark.slow
 def test_a_tiny_experiment_runs_and_continues(tmp_path, monkeypatch):
     monkeypatch.setenv("SADRL_DATA", str(tmp_path / "data"))
     spec = tmp_path / "tiny.yaml"

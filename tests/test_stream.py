@@ -114,6 +114,7 @@ def test_every_reset_of_a_training_run_plays_a_new_scenario(tmp_path, monkeypatc
     assert state["position"] == len(ks) and state["rows"].tolist() == [latest[row] for row in range(4)]
 
 
+@pytest.mark.slow
 def test_a_resumed_run_continues_the_stream(tmp_path):
     def run(name, frames, *more):  # evaluated where cut (the sampled evaluation draws random numbers)
         cfg = config(tmp_path, f"collector.total_frames={frames}", f"checkpoint.path={tmp_path}/{name}.pt",
@@ -167,6 +168,7 @@ def _gone(pid: int) -> bool:
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 @pytest.mark.parametrize("end", ["raise", "ctrl-c", "killed"])
+@pytest.mark.slow
 def test_the_workers_end_with_the_process_however_it_ends(end):
     import os
     import signal

@@ -251,7 +251,7 @@ def _same(a, b) -> bool:
     return torch.equal(a, b) if isinstance(a, torch.Tensor) else a == b
 
 
-@pytest.mark.parametrize("algo", ["a2c", "ppo"])
+@pytest.mark.parametrize("algo", ["a2c", pytest.param("ppo", marks=pytest.mark.slow)])
 def test_an_interrupted_and_resumed_run_is_the_uninterrupted_run(tmp_path, algo):
     # 4 sub-envs, 80 steps per batch: episodes end before and after the interruption, and run across it.
     def run(name, frames, *more):
@@ -365,6 +365,7 @@ def test_gpu_and_sweep_configs_compose_and_pass_the_key_check(name):
     typed(compose_config(name), A2CConfig)  # every key of the A2C schema, every value in range
 
 
+@pytest.mark.slow
 def test_a_local_seed_sweep_runs_each_seed(tmp_path):
     import subprocess
     import sys
@@ -378,6 +379,7 @@ def test_a_local_seed_sweep_runs_each_seed(tmp_path):
     assert {load_checkpoint(tmp_path / f"a2c-seed{k}.pt")["frames"] for k in (0, 1)} == {320}
 
 
+@pytest.mark.slow
 def test_a_multirun_makes_one_wandb_run_and_one_checkpoint_folder_per_job(tmp_path):
     import os
     import subprocess
