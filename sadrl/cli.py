@@ -174,22 +174,29 @@ def _render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _option_policy(spec: str, bank, what: str):
+    """The option policy ``spec`` names (as ``sadrl evaluate`` takes it), or a one-line user error."""
+    from sadrl.evaluation_report import load_policy
+
+    try:
+        policy, hierarchical = load_policy(spec, bank)
+    except ValueError as e:
+        raise UserError(str(e)) from e
+    if not hierarchical:
+        raise UserError(f"{spec}: a continuous-control checkpoint; {what} plays option policies")
+    return policy
+
+
 def _render_video(sc, args: argparse.Namespace) -> int:
     """The scenario replayed, the ego driven by ``--policy``, written as a video."""
     from sadrl.scenarios.builders import make_bank
-    from sadrl.evaluation_report import load_policy
     from sadrl.video import VIDEO_SUFFIXES, write_video
     from sadrl.watch import record_episodes
 
     if Path(args.output).suffix.lower() not in VIDEO_SUFFIXES:
         raise UserError(f"{args.output}: --video writes {' or '.join(VIDEO_SUFFIXES)}")
     bank = make_bank([sc])
-    try:
-        policy, hierarchical = load_policy(args.policy, bank)
-    except ValueError as e:
-        raise UserError(str(e)) from e
-    if not hierarchical:
-        raise UserError(f"{args.policy}: a continuous-control checkpoint; --video plays option policies")
+    policy = _option_policy(args.policy, bank, "--video")
     episodes, ended = record_episodes(policy, bank, [0])
     try:
         out = write_video(episodes[0], args.output, fps=10.0)
@@ -230,7 +237,6 @@ def _evaluate(args: argparse.Namespace) -> int:
 def _watch(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from sadrl.evaluation_report import load_policy
     from sadrl.scenarios.building import ensure_default_set
     from sadrl.scenarios.cache import load_set
     from sadrl.video import VIDEO_SUFFIXES, write_video
@@ -250,12 +256,7 @@ def _watch(args: argparse.Namespace) -> int:
     if picks[-1] >= S:
         raise UserError(f"--scenario {args.scenario} --grid {args.grid}: {folder.name}/{args.split} has {S} scenarios "
                         f"(indices 0 to {S - 1})")
-    try:
-        policy, hierarchical = load_policy(args.policy, bank)
-    except ValueError as e:
-        raise UserError(str(e)) from e
-    if not hierarchical:
-        raise UserError(f"{args.policy}: a continuous-control checkpoint; watch plays option policies")
+    policy = _option_policy(args.policy, bank, "watch")
     episodes, ended = record_episodes(policy, bank, picks, device=args.device, every=args.every)
     frames = tile(episodes, args.columns) if len(episodes) > 1 else episodes[0]
     try:
