@@ -84,6 +84,7 @@ def _inspect(args: argparse.Namespace) -> int:
 
     from sadrl.scenarios.commonroad_read import read_commonroad
     from sadrl.scenarios.commonroad_types import CommonRoadError
+    from sadrl.scenarios.from_commonroad import time_step_of
 
     failed = 0
     for path in args.files:
@@ -107,8 +108,11 @@ def _inspect(args: argparse.Namespace) -> int:
                      f"speed {g.velocity[0]:g}-{g.velocity[1]:g} m/s" if g.velocity else None]
             goal = ", ".join(p for p in parts if p)
         note = f"  ({len(caught)} warning(s))" if caught else ""
+        motion = time_step_of(sc)
+        dt = f"dt {sc.dt:g} s" + (f" (its vehicles move at their speeds {motion:g} s apart: read with {motion:g} s)"
+                                  if motion != sc.dt else "")
         print(f"{path}: {sc.version}, {len(sc.lanelets)} lanelets, {len(dyn)} vehicles, horizon {horizon} steps, "
-              f"dt {sc.dt:g} s, goal: {goal}{note}")
+              f"{dt}, goal: {goal}{note}")
     return 1 if failed else 0
 
 

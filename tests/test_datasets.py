@@ -158,13 +158,13 @@ def test_real_road_set_splits_by_recording(tmp_path):
 def test_real_road_egos_of_near_constant_speed(tmp_path):
     """The free-flow filter keeps only egos whose recorded speed varies within the bound."""
     from sadrl.scenarios.commonroad_read import read_commonroad as read
-    from sadrl.scenarios.from_commonroad import extract_ego_scenarios
+    from sadrl.scenarios.from_commonroad import extract_ego_scenarios, time_step_of
 
     recording = read(SHARED / "commonroad" / "DEU_LocationAUpper26-1_26752_T-827.cr.xml")
     every = extract_ego_scenarios(recording)
     steady = extract_ego_scenarios(recording, max_speed_change=2.0)
     ranges = [float(ob.v.max() - ob.v.min()) for ob in recording.obstacles
-              if ob.role == "dynamic" and (ob.time[-1] - ob.time[0]) * recording.dt >= 5.0]
+              if ob.role == "dynamic" and (ob.time[-1] - ob.time[0]) * time_step_of(recording) >= 5.0]
     assert len(every) == len(ranges) and len(steady) == sum(r <= 2.0 for r in ranges)
     assert 0 < len(steady) < len(every)
     starts = {(round(sc.ego[0], 6), round(sc.ego[1], 6)) for sc in every}

@@ -13,7 +13,7 @@ from sadrl.envs.metrics import Termination
 from sadrl.scenarios.builders import make_bank
 from sadrl.scenarios.commonroad_read import read_commonroad
 from sadrl.scenarios.commonroad_types import CommonRoadError, Obstacle
-from sadrl.scenarios.from_commonroad import resample_track, scenario_from_commonroad
+from sadrl.scenarios.from_commonroad import motion_time_step, resample_track, scenario_from_commonroad, time_step_of
 
 from .test_commonroad_read import MINIMAL, SHARED, _files, needs_shared
 
@@ -106,7 +106,8 @@ def test_every_long_enough_vehicle_of_a_recording_becomes_an_ego():
     from sadrl.scenarios.from_commonroad import extract_ego_scenarios
 
     sc = read_commonroad(SHARED / "commonroad" / "DEU_LocationAUpper26-1_263685_T-3760.cr.xml")
-    long_enough = [o for o in sc.obstacles if o.role == "dynamic" and (o.time[-1] - o.time[0]) * sc.dt >= 5.0]
+    dt_file = time_step_of(sc)  # 0.2 s: its states are 0.2 s apart (see below)
+    long_enough = [o for o in sc.obstacles if o.role == "dynamic" and (o.time[-1] - o.time[0]) * dt_file >= 5.0]
     scenarios = extract_ego_scenarios(sc, dt=0.1, min_duration=5.0)
     assert len(scenarios) == len(long_enough) > 10
     for ob, scen in zip(long_enough, scenarios):
@@ -120,7 +121,7 @@ def test_every_long_enough_vehicle_of_a_recording_becomes_an_ego():
 
         s_end = project_points(env._road, torch.zeros(1, dtype=torch.long), end[:, :1], end[:, 1:]).s[0, 0, scen.ref_lane]
         assert s_end.item() == pytest.approx(0.5 * (scen.goal_s[0] + scen.goal_s[1]), abs=0.05)
-        assert scen.goal_time[1] == pytest.approx((ob.time[-1] - ob.time[0]) * sc.dt + 2.0)
+        assert scen.goal_time[1] == pytest.approx((ob.time[-1] - ob.time[0]) * dt_file + 2.0)
 
 
 def test_split_by_recording_keeps_recordings_apart():
@@ -131,3 +132,54 @@ def test_split_by_recording_keeps_recordings_apart():
     assert len(test) == 3 and len(train) == 7 and not set(train) & set(test)
     assert split_by_recording(paths, 0.3, seed=1) == (train, test)
     assert split_by_recording(list(reversed(paths)), 0.3, seed=1) == (train, test)  # order does not matter
+
+
+def _moving_file(tmp_path, factor: float, steps: int = 30):
+    """MINIMAL with its vehicle driving ``factor`` times its stated 20 m/s at the stated 0.1 s."""
+    states = "".join(
+        f"<state><time><exact>{k}</exact></time><position><point><x>{10 + factor * 2.0 * k:g}</x><y>1.75</y></point>"
+        "</position><orientation><exact>0</exact></orientation><velocity><exact>20</exact></velocity></state>"
+        for k in range(1, steps + 1))
+    text = MINIMAL.replace("<x>100</x>", "<x>400</x>").replace(
+        MINIMAL[MINIMAL.index("<trajectory>") + len("<trajectory>"):MINIMAL.index("</trajectory>")], states)
+    f = tmp_path / f"moving_{factor:g}.xml"
+    f.write_text(text.replace("<intervalEnd>50</intervalEnd>", f"<intervalEnd>{steps}</intervalEnd>"))
+    return read_commonroad(f)
+
+
+def test_the_time_step_is_the_one_at_which_vehicles_move_at_their_speeds(tmp_path):
+    consistent, doubled = _moving_file(tmp_path, 1.0), _moving_file(tmp_path, 2.0)
+    assert motion_time_step(consistent) == pytest.approx(0.1) and time_step_of(consistent) == 0.1
+    assert motion_time_step(doubled) == pytest.approx(0.2) and time_step_of(doubled) == 0.2
+    assert time_step_of(_moving_file(tmp_path, 1.04)) == 0.1  # within 5 %: the file's own
+
+
+def test_a_file_whose_positions_disagree_with_its_time_step_replays_at_the_recorded_speeds(tmp_path):
+    doubled = _moving_file(tmp_path, 2.0)
+    scen = scenario_from_commonroad(doubled, dt=0.1)
+    (track,) = scen.tracks
+    speed = (track.x[1:] - track.x[:-1]) / 0.1
+    assert speed.numpy() == pytest.approx(20.0)  # the stated 20 m/s, not the 40 m/s of 0.1 s steps
+    assert scen.horizon == 60 and scen.goal_time == pytest.approx((2.0, 6.0))  # 30 file steps of 0.2 s
+    literal = scenario_from_commonroad(doubled, dt=0.1, time_step=0.1)  # the file taken at its word
+    assert ((literal.tracks[0].x[1:] - literal.tracks[0].x[:-1]) / 0.1).numpy() == pytest.approx(40.0)
+
+
+@needs_shared
+@pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.parametrize("path", [p for p in _files() if "commonroad-synthetic" not in str(p)], ids=lambda p: p.name)
+def test_replayed_recordings_drive_at_their_recorded_speeds(path):
+    from sadrl.scenarios.from_commonroad import extract_ego_scenarios
+
+    egos = extract_ego_scenarios(read_commonroad(path), dt=0.1, min_duration=1.0)
+    ratios = []
+    for scen in egos[:3]:
+        for t in scen.tracks:
+            v = 0.5 * (t.v[1:] + t.v[:-1])
+            moved = torch.hypot(t.x[1:] - t.x[:-1], t.y[1:] - t.y[:-1]) / 0.1
+            ok = v > 1.0
+            if int(ok.sum()) > 5:
+                ratios.append(float((moved[ok] / v[ok]).median()))
+    if not ratios:
+        pytest.skip(f"{path.name}: no vehicle moves for long enough")
+    assert np.median(ratios) == pytest.approx(1.0, abs=0.03)

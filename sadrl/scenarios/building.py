@@ -36,7 +36,8 @@ from sadrl.scenarios.commonroad_limits import DEFAULT_LIMITS, ReadLimits
 from sadrl.scenarios.commonroad_read import read_commonroad
 from sadrl.scenarios.commonroad_types import CommonRoadError
 from sadrl.scenarios.commonroad_write import commonroad_xml
-from sadrl.scenarios.from_commonroad import extract_ego_scenarios, scenario_from_commonroad, split_by_recording
+from sadrl.scenarios.from_commonroad import (extract_ego_scenarios, scenario_from_commonroad, split_by_recording,
+                                             time_step_of)
 from sadrl.scenarios.search import PLANS
 from sadrl.scenarios.selection import MIN_REACTION, select_easy, select_scenarios
 from sadrl.scenarios.synthetic import TYPES, SyntheticConfig
@@ -306,7 +307,7 @@ def build_real_road_set(out: str | os.PathLike, recordings: list, test_share: fl
     ``limits`` (:class:`~sadrl.scenarios.commonroad_limits.ReadLimits`).
     """
     with _Staging(Path(out), overwrite) as stage:
-        egos_of, dropped_of, skipped = {}, {}, []
+        egos_of, dropped_of, skipped, retimed, time_step = {}, {}, [], [], {}
         with progress_bar(len(recordings), "recordings", stream, unit="file") as bar:
             for path in recordings:
                 try:
@@ -320,12 +321,17 @@ def build_real_road_set(out: str | os.PathLike, recordings: list, test_share: fl
                     skipped.append({"file": Path(path).name,
                                     "error": error if str(path) in error else f"{path}: {error}"})
                 else:
-                    egos = extract_ego_scenarios(recording, dt=dt, max_speed_change=max_speed_change)
+                    time_step[path] = time_step_of(recording)
+                    if time_step[path] != recording.dt:
+                        retimed.append(f"{path}: positions move at their recorded speeds {time_step[path]:g} s apart, "
+                                       f"not the file's timeStepSize {recording.dt:g} s; read with {time_step[path]:g} s")
+                    egos = extract_ego_scenarios(recording, dt=dt, max_speed_change=max_speed_change,
+                                                 time_step=time_step[path])
                     egos_of[path] = [sc for sc in egos if not feasibility_problems(sc)]
                     dropped_of[path] = len(egos) - len(egos_of[path])
                 bar.update()
-        for skip in skipped if stream is not None else ():  # after the progress bar's last line
-            stream.write(f"sadrl: skipped {skip['error']}\n")
+        for line in (retimed + [f"skipped {skip['error']}" for skip in skipped]) if stream is not None else ():
+            stream.write(f"sadrl: {line}\n")  # after the progress bar's last line
         if not egos_of:
             raise ValueError(f"build_real_road_set: none of the {len(recordings)} recording(s) reads"
                              + (f" ({skipped[0]['error']})" if skipped else ""))
@@ -336,6 +342,7 @@ def build_real_road_set(out: str | os.PathLike, recordings: list, test_share: fl
             kept = [sc for path in files for sc in egos_of[path]]
             per_recording = {  # calibration: how "maintain" ends in them (the paper: 92 % reach the goal)
                 Path(path).name: {"egos": len(ok), "mean_speed": sum(sc.ego[3] for sc in ok) / len(ok),
+                                  "time_step": time_step[path],
                                   "maintain_shares": _maintain_shares(ok)}
                 for path in files if (ok := egos_of[path])}
             _write_scenarios(stage / split / "real", "real", kept)

@@ -12,6 +12,13 @@ orientation is not used (the lanes fix the driving direction). An obstacle that 
 the ego starts (some hand-made files record the ego as an obstacle too) is left out, with a
 warning that names it.
 
+**Time step.** A file's ``timeStepSize`` is checked against its own motion: the time step at which
+the dynamic obstacles' positions move at their recorded speeds (:func:`motion_time_step`, the
+median over obstacles of distance moved / (speed x steps)). Some highD conversions state 0.1 s
+while their positions are 0.2 s apart (a 17.6 m truck would drive 50 m/s); where the two disagree
+by more than 5 %, the conversions use the motion's time step (:func:`time_step_of`), so that the
+replayed vehicles drive at their recorded speeds, as the ego does. ``time_step=`` overrides both.
+
 What a conversion allocates is bounded by the limits the file was read under
 (:class:`~sadrl.scenarios.commonroad_limits.ReadLimits`, kept as ``sc.limits``): lanes of at most
 ``max_lane_points`` points, and tensors of at most ``max_bank_bytes`` (checked before they are
@@ -21,6 +28,7 @@ allocated). Lanes the bank cannot hold (bounds that touch, shorter than 1 m) are
 from __future__ import annotations
 
 import warnings
+from dataclasses import replace
 
 import numpy as np
 import torch
@@ -30,7 +38,7 @@ from sadrl.scenarios.commonroad_types import CommonRoadError, CommonRoadScenario
 from sadrl.scenarios.polylines import point_in_polygon, polyline_length, project, resample_polyline
 from sadrl.scenarios.types import Scenario, Track
 
-__all__ = ["scenario_from_commonroad", "extract_ego_scenarios", "split_by_recording", "resample_track", "chain_lanes"]
+__all__ = ["scenario_from_commonroad", "extract_ego_scenarios", "motion_time_step", "time_step_of", "split_by_recording", "resample_track", "chain_lanes"]
 
 
 def _centre_and_width(lanelet: Lanelet) -> tuple[np.ndarray, np.ndarray]:
@@ -194,8 +202,39 @@ def _tracks(sc: CommonRoadScenario, t0: int, horizon: int, dt: float, ego_xy, sk
     return tracks
 
 
+MOTION_TOLERANCE = 0.05  # relative disagreement between timeStepSize and the motion that is accepted
+
+
+def motion_time_step(sc: CommonRoadScenario, min_speed: float = 1.0) -> float | None:
+    """The time step [s] at which the dynamic obstacles' positions move at their recorded speeds.
+
+    For each dynamic obstacle with at least two steps between states faster than ``min_speed``:
+    the median of distance moved / (mean speed x time steps); the median over obstacles. None
+    when no obstacle moves (or the file gives no speeds).
+    """
+    per_obstacle = []
+    for ob in sc.obstacles:
+        if ob.role != "dynamic" or len(ob.time) < 3:
+            continue
+        moving = (ob.v[1:] > min_speed) & (ob.v[:-1] > min_speed)
+        if moving.sum() < 2:
+            continue
+        moved = np.hypot(np.diff(ob.x), np.diff(ob.y))
+        expected = 0.5 * (ob.v[1:] + ob.v[:-1]) * np.diff(ob.time)
+        per_obstacle.append(float(np.median(moved[moving] / expected[moving])))
+    return float(np.median(per_obstacle)) if per_obstacle else None
+
+
+def time_step_of(sc: CommonRoadScenario) -> float:
+    """``sc.dt``, or the motion's time step (3 significant digits) where they disagree by over 5 %."""
+    motion = motion_time_step(sc)
+    if motion is None or abs(motion / sc.dt - 1.0) <= MOTION_TOLERANCE:
+        return sc.dt
+    return float(f"{motion:.3g}")
+
+
 def scenario_from_commonroad(sc: CommonRoadScenario, dt: float = 0.1, spacing: float = 4.0,
-                             problem: int = 0) -> Scenario:
+                             problem: int = 0, time_step: float | None = None) -> Scenario:
     """One sadrl :class:`Scenario` from a CommonRoad scenario and one of its planning problems.
 
     Args:
@@ -203,6 +242,8 @@ def scenario_from_commonroad(sc: CommonRoadScenario, dt: float = 0.1, spacing: f
         dt: the bank's time step [s].
         spacing: centre-line point spacing [m].
         problem: index of the planning problem.
+        time_step: the file's time step [s]; None: :func:`time_step_of` (``timeStepSize``
+            unless the motion disagrees).
 
     Raises:
         CommonRoadError: no planning problem, no goal, or no lanelet; the message names the file.
@@ -216,6 +257,7 @@ def scenario_from_commonroad(sc: CommonRoadScenario, dt: float = 0.1, spacing: f
         warnings.warn(f"{sc.path}: planning problem {pp.id}: {len(pp.goals)} goal states, the first is used",
                       stacklevel=2)
     goal = pp.goals[0]
+    sc = replace(sc, dt=time_step or time_step_of(sc))
     lanes, chains, ref = _road(sc, pp.x, pp.y, spacing)
     ref_line = lanes[ref][0]
 
@@ -263,7 +305,7 @@ def scenario_from_commonroad(sc: CommonRoadScenario, dt: float = 0.1, spacing: f
 
 def extract_ego_scenarios(sc: CommonRoadScenario, dt: float = 0.1, spacing: float = 4.0, min_duration: float = 5.0,
                           goal_margin: float = 15.0, time_slack: float = 2.0,
-                          max_speed_change: float | None = None) -> list[Scenario]:
+                          max_speed_change: float | None = None, time_step: float | None = None) -> list[Scenario]:
     """Ego-centric scenarios from a recording: every vehicle recorded long enough becomes the ego.
 
     The vehicle's first state is the ego's start; the goal is to be within ``goal_margin`` metres
@@ -281,10 +323,12 @@ def extract_ego_scenarios(sc: CommonRoadScenario, dt: float = 0.1, spacing: floa
         max_speed_change: if given, only vehicles whose recorded speed stays within this range
             (largest minus smallest speed) [m/s] become egos: free-flowing traffic, where a
             constant speed is a sensible plan, without the braking phases of congestion.
+        time_step: the file's time step [s]; None: :func:`time_step_of`.
 
     Returns:
         One scenario per eligible vehicle, in the file's obstacle order.
     """
+    sc = replace(sc, dt=time_step or time_step_of(sc))
     out, sizes = [], np.zeros(4, dtype=np.int64)  # the largest L, P, N, T so far, as make_bank pads them
     for ob in sc.obstacles:
         duration = (ob.time[-1] - ob.time[0]) * sc.dt
