@@ -117,14 +117,13 @@ def _inspect(args: argparse.Namespace) -> int:
 
 
 def _build(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from sadrl.scenarios import building as ds
+    from sadrl.scenarios.commonroad_files import commonroad_files
 
     if args.from_dir:
-        files = sorted(Path(args.from_dir).glob("*.xml"))
+        files = commonroad_files(args.from_dir)
         if not files:
-            raise UserError(f"{args.from_dir}: no CommonRoad .xml files")
+            raise UserError(f"{args.from_dir}: no CommonRoad .xml or .xml.gz files")
         out = Path(args.out or args.name)
         manifest = ds.build_real_road_set(out, files, test_share=args.test_share, seed=args.seed,
                                           overwrite=args.overwrite, max_speed_change=args.max_speed_change,
@@ -148,6 +147,13 @@ def _build(args: argparse.Namespace) -> int:
             extra = ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in stats.items()
                               if k not in ("count", "recordings", "per_recording"))
             print(f"{out}/{split}/{kind}: {stats['count']} scenarios ({extra})")
+    return 0
+
+
+def _export(args: argparse.Namespace) -> int:
+    from sadrl.scenarios.export import export_set
+
+    print(f"wrote {len(export_set(args.folder, args.out, args.split))} CommonRoad XML files to {args.out}")
     return 0
 
 
@@ -239,8 +245,6 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _watch(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from sadrl.scenarios.building import ensure_default_set
     from sadrl.scenarios.cache import load_set
     from sadrl.video import VIDEO_SUFFIXES, write_video
@@ -285,8 +289,6 @@ def _experiment(args: argparse.Namespace) -> int:
     from sadrl.experiments import run_experiment, write_table
 
     results = run_experiment(args.name, out_root=args.out, only=args.only)
-    from pathlib import Path
-
     print(Path(write_table(results, Path(args.out) / results["name"] / "table.md")).read_text(), end="")
     return 0
 
@@ -344,12 +346,12 @@ def build_parser() -> argparse.ArgumentParser:
     scen = sub.add_parser("scenarios", help="scenario files")
     scen_sub = scen.add_subparsers(dest="what", required=True)
     inspect = scen_sub.add_parser("inspect", help="one summary line per CommonRoad file; exit 1 if any fails")
-    inspect.add_argument("files", nargs="+", help="CommonRoad XML files")
+    inspect.add_argument("files", nargs="+", help="CommonRoad XML files (.xml or .xml.gz)")
     inspect.set_defaults(func=_inspect)
     build = scen_sub.add_parser("build", help="generate or extract a scenario set with train/test splits")
     build.add_argument("name", help="A, B, cutout, synthetic (all three), naturalistic, default, or a name for --from")
     build.add_argument("--from", dest="from_dir", default=None, help="extract real-road scenarios from the "
-                       "CommonRoad recordings in this folder (split by recording)")
+                       "CommonRoad recordings (.xml, .xml.gz) in this folder (split by recording)")
     build.add_argument("--out", default=None, help="the set's folder (default: NAME)")
     build.add_argument("--train", type=_COUNT, default=None, help="train scenarios per type (paper: 1000)")
     build.add_argument("--test", type=_COUNT, default=None, help="test scenarios per type (paper: 200)")
@@ -366,8 +368,13 @@ def build_parser() -> argparse.ArgumentParser:
                        help="processes building the (split, type) parts side by side (default: one per core)")
     build.add_argument("--overwrite", action="store_true", help="replace an existing set")
     build.set_defaults(func=_build)
+    export = scen_sub.add_parser("export", help="plain CommonRoad XML copies of a set's scenarios (stored as .xml.gz)")
+    export.add_argument("folder", help="the set's folder")
+    export.add_argument("--out", required=True, help="a new or empty folder: SPLIT/KIND/NAME.xml, and the manifest")
+    export.add_argument("--split", choices=["train", "test", "all"], default="all", help="which split (default: all)")
+    export.set_defaults(func=_export)
     render = scen_sub.add_parser("render", help="draw a CommonRoad scenario as PNG, or replay it as a video")
-    render.add_argument("file", help="a CommonRoad XML file")
+    render.add_argument("file", help="a CommonRoad XML file (.xml or .xml.gz)")
     render.add_argument("-o", "--output", required=True, help="the PNG to write (with --video: .gif or .mp4)")
     render.add_argument("--at", type=float, default=0.0, help="draw the other vehicles at this time [s] (default 0)")
     render.add_argument("--video", action="store_true", help="the whole scenario replayed, the ego driven by --policy")

@@ -8,6 +8,7 @@ or changes the process's umask (which would race with other threads).
 
 from __future__ import annotations
 
+import gzip
 import json
 import os
 import secrets
@@ -15,8 +16,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_json", "make_temp_dir", "progress_bar", "STDOUT",
-           "STDERR"]
+__all__ = ["atomic_write_bytes", "atomic_write_gzip", "atomic_write_text", "atomic_write_json", "make_temp_dir",
+           "progress_bar", "STDOUT", "STDERR"]
 
 _TRIES = 100
 
@@ -67,6 +68,15 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
         tmp.unlink(missing_ok=True)
         raise
     return path
+
+
+def atomic_write_gzip(path: str | os.PathLike, data: bytes, level: int = 9) -> Path:
+    """Write ``data`` gzip-compressed (at ``level``), atomically, as :func:`atomic_write_bytes` writes.
+
+    The gzip header holds no file name and a modification time of 0, so the same data give the
+    same file, byte for byte, whenever and wherever they are written.
+    """
+    return atomic_write_bytes(path, gzip.compress(data, compresslevel=level, mtime=0))
 
 
 def atomic_write_json(path: str | os.PathLike, data: Any) -> Path:

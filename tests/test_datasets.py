@@ -12,6 +12,7 @@ import sadrl.scenarios.selection as selection
 from sadrl.cli import main
 from sadrl.envs.metrics import Termination
 from sadrl.scenarios.builders import make_bank
+from sadrl.scenarios.commonroad_files import commonroad_files
 from sadrl.scenarios.commonroad_read import read_commonroad
 from sadrl.scenarios.commonroad_write import commonroad_xml
 from sadrl.scenarios.from_commonroad import scenario_from_commonroad
@@ -37,8 +38,10 @@ def test_build_writes_splits_manifest_and_nothing_else(built):
     assert json.loads((out / "manifest.json").read_text()) == manifest
     for split, col in (("train", 0), ("test", 1)):
         for kind, (n_train, n_test) in TINY.items():
-            files = sorted((out / split / kind).glob("*.xml"))
+            files = commonroad_files(out / split / kind)
             assert len(files) == (n_train, n_test)[col] == manifest["splits"][split][kind]["count"]
+            assert all(f.name.endswith(".xml.gz") and f.read_bytes()[:2] == b"\x1f\x8b" for f in files)
+            assert max(f.stat().st_size for f in files) < 200_000  # plain XML: 1 to 1.7 MB
             stats = manifest["splits"][split][kind]
             assert stats["generated"] >= stats["count"] + stats["infeasible"]
     assert not [p for p in out.parent.iterdir() if ".partial-" in p.name]
@@ -50,7 +53,7 @@ def test_a_set_follows_the_umask(built):
     out, _ = built
     files = [p for p in out.rglob("*") if p.is_file()]
     folders = [out, *(p for p in out.rglob("*") if p.is_dir())]
-    assert {p.name for p in files} >= {"manifest.json", ".bank-A-B-cutout.pt", "A_00000.xml"}
+    assert {p.name for p in files} >= {"manifest.json", ".bank-A-B-cutout.pt", "A_00000.xml.gz"}
     assert {mode(p) for p in files} == {0o644} and {mode(p) for p in folders} == {0o755}
 
 
@@ -59,13 +62,13 @@ def test_the_same_seed_builds_the_same_files(built, tmp_path):
     out, _ = built
     again = tmp_path / "again"
     ds.build_synthetic_set(again, TINY, seed=3, stream=None, workers=1)  # the fixture ran worker processes
-    files = sorted(out.glob("*/*/*.xml"))
+    files = commonroad_files(out, "*/*/*")
     assert len(files) == 9
     for f in files:
         assert (again / f.relative_to(out)).read_bytes() == f.read_bytes()
     for split in ("train", "test"):  # the caches written by the build hold what loading the files gives
         cached = cache.load_set(again, split)
-        fresh = make_bank([scenario_from_commonroad(read_commonroad(f)) for f in sorted((again / split).glob("*/*.xml"))])
+        fresh = make_bank([scenario_from_commonroad(read_commonroad(f)) for f in commonroad_files(again / split, "*/*")])
         assert torch.equal(cached.veh_x, fresh.veh_x) and torch.equal(cached.lane_xy, fresh.lane_xy)
 
 
@@ -85,7 +88,7 @@ def test_load_uses_the_cache_until_a_file_changes(built, monkeypatch):
     monkeypatch.setattr(cache, "read_commonroad", lambda p: calls.append(p) or real(p))
     again = cache.load_set(out, "train")
     assert calls == [] and torch.equal(again.veh_x, bank.veh_x)
-    f = sorted((out / "train" / "A").glob("*.xml"))[0]
+    f = commonroad_files(out / "train" / "A")[0]
     f.write_bytes(f.read_bytes())  # same content, new modification time: the cache must not be trusted
     cache.load_set(out, "train")
     assert len(calls) == 6

@@ -4,11 +4,13 @@ Layout of a set folder::
 
     NAME/
       manifest.json            counts, seeds, parameter ranges, verification figures
-      train/A/A_00000.xml ...  one CommonRoad 2020a file per scenario
+      train/A/A_00000.xml.gz   one gzip-compressed CommonRoad 2020a file per scenario
       test/A/...
       train/.bank-<kinds>.pt   cache of the padded bank (:mod:`sadrl.scenarios.cache`)
 
-A build writes into a temporary folder beside the target and renames it at the end, so an
+Sets built before scenarios were compressed hold ``A_00000.xml``; both forms read
+(:func:`~sadrl.scenarios.commonroad_files.commonroad_files`), and ``sadrl scenarios export``
+writes plain XML copies of a set. A build writes into a temporary folder beside the target and renames it at the end, so an
 interrupted build leaves no half set that looks whole. Which drafts a synthetic set keeps is
 :mod:`sadrl.scenarios.selection`; loading a split is :func:`sadrl.scenarios.cache.load_set`.
 """
@@ -32,10 +34,11 @@ from sadrl.errors import user_error_message
 from sadrl.io import STDERR, atomic_write_json, make_temp_dir, progress_bar
 from sadrl.scenarios.builders import make_bank
 from sadrl.scenarios.cache import write_cache
+from sadrl.scenarios.commonroad_files import commonroad_files
 from sadrl.scenarios.commonroad_limits import DEFAULT_LIMITS, ReadLimits
 from sadrl.scenarios.commonroad_read import read_commonroad
 from sadrl.scenarios.commonroad_types import CommonRoadError
-from sadrl.scenarios.commonroad_write import commonroad_xml
+from sadrl.scenarios.commonroad_write import write_commonroad
 from sadrl.scenarios.from_commonroad import (extract_ego_scenarios, scenario_from_commonroad, split_by_recording,
                                              time_step_of)
 from sadrl.scenarios.search import PLANS
@@ -96,11 +99,12 @@ class _Staging:
 
 
 def _write_scenarios(folder: Path, prefix: str, scenarios: list[Scenario]) -> None:
+    """``folder/PREFIX_00000.xml.gz`` ...: each scenario as gzip-compressed CommonRoad XML."""
     folder.mkdir(parents=True, exist_ok=True)
     for i, sc in enumerate(scenarios):
         name = f"{prefix}_{i:05d}"
-        (folder / f"{name}.xml").write_bytes(commonroad_xml(commonroad_from_scenario(sc, benchmark_id=name),
-                                                            source="sadrl synthetic scenarios"))
+        write_commonroad(commonroad_from_scenario(sc, benchmark_id=name), folder / f"{name}.xml.gz",
+                         source="sadrl synthetic scenarios")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -139,7 +143,7 @@ def _build_part(part: _Part, report=None) -> tuple[dict, bytes]:
     _write_scenarios(folder, part.kind, scenarios)
     back = b""
     if part.read_back:
-        back = pickle.dumps([scenario_from_commonroad(read_commonroad(f)) for f in sorted(folder.glob("*.xml"))])
+        back = pickle.dumps([scenario_from_commonroad(read_commonroad(f)) for f in commonroad_files(folder)])
     return {"count": len(scenarios), **stats}, back
 
 
@@ -357,7 +361,11 @@ def build_real_road_set(out: str | os.PathLike, recordings: list, test_share: fl
 
 
 def default_set_dir() -> Path:
-    """Where the embedded default set lives: ``$SADRL_DATA/default-v4`` or ``~/.cache/sadrl/default-v4``."""
+    """Where the embedded default set lives: ``$SADRL_DATA/default-v4`` or ``~/.cache/sadrl/default-v4``.
+
+    The scenarios are those of earlier builds, only compressed now: a folder built before holds
+    them as plain ``.xml`` and is used as it is (remove it to have it built again, a tenth the size).
+    """
     base = Path(os.environ.get("SADRL_DATA", Path.home() / ".cache" / "sadrl"))
     return base / "default-v4"
 

@@ -18,6 +18,7 @@ import torch
 from sadrl.envs.bank import ScenarioBank
 from sadrl.io import atomic_write_bytes
 from sadrl.scenarios.builders import make_bank
+from sadrl.scenarios.commonroad_files import commonroad_files
 from sadrl.scenarios.commonroad_read import read_commonroad
 from sadrl.scenarios.from_commonroad import scenario_from_commonroad
 
@@ -64,7 +65,7 @@ def split_kinds(folder: str | os.PathLike, split: str = "train", kinds: list[str
 
 
 def _split_files(root: Path, kinds: list[str]) -> list[Path]:
-    return [f for kind in kinds for f in sorted((root / kind).glob("*.xml"))]
+    return [f for kind in kinds for f in commonroad_files(root / kind)]
 
 
 def _cache_path(root: Path, kinds: list[str]) -> Path:

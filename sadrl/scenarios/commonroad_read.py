@@ -1,4 +1,4 @@
-"""Reading CommonRoad scenario XML (formats 2020a and 2018b), safely.
+"""Reading CommonRoad scenario XML (formats 2020a and 2018b), plain or gzip-compressed, safely.
 
 :func:`read_commonroad` returns a :class:`~sadrl.scenarios.commonroad_types.CommonRoadScenario`
 of plain numpy data: lanelets, obstacles with their states per time step, and planning problems
@@ -17,7 +17,9 @@ Parsing is safe: no DTD is loaded, no entity is expanded, no network is touched,
 is processed, and a document type declaration is refused. What a file may hold is bounded by a
 :class:`~sadrl.scenarios.commonroad_limits.ReadLimits` (size, tags, nesting, counts, time steps and
 their span, time step size, coordinates, speeds, angles, vehicle sizes); every number must be
-finite and within its bounds. Malformed input raises
+finite and within its bounds; the byte limit holds for the decompressed XML of a ``.xml.gz``
+file, which is inflated no further than that (:mod:`sadrl.scenarios.commonroad_files`). Malformed
+input, corrupt gzip data included, raises
 :class:`~sadrl.scenarios.commonroad_types.CommonRoadError` naming the file, the line and the
 element, and nothing else.
 """
@@ -31,6 +33,7 @@ from pathlib import Path
 import numpy as np
 from lxml import etree
 
+from sadrl.scenarios.commonroad_files import plain_name, read_xml_bytes
 from sadrl.scenarios.commonroad_limits import DEFAULT_LIMITS, ReadLimits, parse_id, parse_number
 from sadrl.scenarios.commonroad_types import CommonRoadError, CommonRoadScenario, Goal, Lanelet, Obstacle, PlanningProblem
 
@@ -134,11 +137,7 @@ class _Reader:
 
 def _parse_tree(path: Path, limits: ReadLimits):
     """The root of ``path``, parsed safely within the size, tag and depth limits."""
-    with open(path, "rb") as f:
-        data = f.read(limits.max_bytes + 1)
-    if len(data) > limits.max_bytes:
-        size = path.stat().st_size
-        raise CommonRoadError(f"{path}: {size} bytes, above the limit of {limits.max_bytes} bytes (ReadLimits.max_bytes)")
+    data = read_xml_bytes(path, limits.max_bytes)  # gunzipped, for a .xml.gz
     if data.count(b"<") + data.count(b"=") > limits.max_tags:  # before lxml builds a tree of them
         raise CommonRoadError(f"{path}: more than {limits.max_tags} tags and attributes (ReadLimits.max_tags)")
     parser = etree.XMLParser(
@@ -311,16 +310,17 @@ def _planning_problem(r: _Reader, el) -> PlanningProblem:
 
 
 def read_commonroad(path: str | os.PathLike, limits: ReadLimits = DEFAULT_LIMITS) -> CommonRoadScenario:
-    """Read one CommonRoad XML file (format 2020a or 2018b).
+    """Read one CommonRoad XML file (format 2020a or 2018b), plain or gzip-compressed.
 
     Args:
-        path: the file.
+        path: the file: ``.xml``, or ``.xml.gz`` (gzip data are told by their magic bytes, not the name).
         limits: bounds on what the file may hold (see :class:`ReadLimits`); the scenario keeps
             them for the conversion to a bank.
 
     Raises:
-        CommonRoadError: the file is malformed, beyond a limit, has a DTD, or misses a required
-            element; the message names the file, the line and the element.
+        CommonRoadError: the file is malformed (corrupt or cut-short gzip data too), beyond a
+            limit, has a DTD, or misses a required element; the message names the file, the line
+            and the element.
         OSError: the file cannot be opened.
     """
     path = Path(path)
@@ -364,6 +364,6 @@ def read_commonroad(path: str | os.PathLike, limits: ReadLimits = DEFAULT_LIMITS
             obstacles.append(ob)
     problems = [_planning_problem(r, el) for el in root.findall("planningProblem")]
     return CommonRoadScenario(
-        path=path, version=version, benchmark_id=root.get("benchmarkID", path.stem), dt=dt, lanelets=lanelets,
-        obstacles=obstacles, planning_problems=problems, skipped=skipped, limits=limits,
+        path=path, version=version, benchmark_id=root.get("benchmarkID", Path(plain_name(path)).stem), dt=dt,
+        lanelets=lanelets, obstacles=obstacles, planning_problems=problems, skipped=skipped, limits=limits,
     )

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 from lxml import etree
 
-from sadrl.io import atomic_write_bytes
+from sadrl.io import atomic_write_bytes, atomic_write_gzip
 from sadrl.scenarios.commonroad_types import CommonRoadScenario
 
 __all__ = ["commonroad_xml", "write_commonroad", "validate_commonroad_xml"]
@@ -144,8 +144,13 @@ def commonroad_xml(sc: CommonRoadScenario, author: str = "sadrl", affiliation: s
 
 
 def write_commonroad(sc: CommonRoadScenario, path: str | os.PathLike, **attrs) -> Path:
-    """Write :func:`commonroad_xml` to ``path`` atomically (a temporary file, then a rename)."""
-    return atomic_write_bytes(path, commonroad_xml(sc, **attrs))
+    """Write :func:`commonroad_xml` to ``path`` atomically (a temporary file, then a rename).
+
+    A ``path`` ending in ``.gz`` gets the XML gzip-compressed (:func:`~sadrl.io.atomic_write_gzip`:
+    the same scenario gives the same bytes).
+    """
+    data = commonroad_xml(sc, **attrs)
+    return atomic_write_gzip(path, data) if Path(path).name.lower().endswith(".gz") else atomic_write_bytes(path, data)
 
 
 def validate_commonroad_xml(data: bytes, xsd: str | os.PathLike) -> list[str]:
