@@ -14,8 +14,10 @@ import numpy as np
 import pytest
 import torch
 
+import sadrl.scenarios.building as ds
 from sadrl.scenarios.commonroad_read import read_commonroad
 from sadrl.scenarios.commonroad_write import write_commonroad
+from sadrl.scenarios.export import export_set
 from sadrl.scenarios.synthetic import generate
 from sadrl.scenarios.to_commonroad import commonroad_from_scenario
 
@@ -63,6 +65,18 @@ def test_commonroad_io_reads_our_synthetic_scenarios(tmp_path):
     for i, kind in enumerate(("A", "B", "cutout")):
         sc = commonroad_from_scenario(generate(kind, gen), benchmark_id=f"ZAM_Sadrl-{i + 1}_1_T-1")
         paths.append(write_commonroad(sc, tmp_path / f"{kind}.xml"))
+    theirs = read_with_commonroad_io(paths)
+    for p in paths:
+        check_same(read_commonroad(p), theirs[str(p)], p.name)
+
+
+def test_commonroad_io_reads_an_exported_set(tmp_path):
+    """A set stores .xml.gz (as a build writes them); its plain export is what commonroad-io reads."""
+    gen = torch.Generator().manual_seed(6)
+    for split, kind in (("train", "A"), ("train", "cutout"), ("test", "B")):
+        ds._write_scenarios(tmp_path / "set" / split / kind, kind, [generate(kind, gen)])
+    paths = export_set(tmp_path / "set", tmp_path / "plain")
+    assert [p.name for p in paths] == ["A_00000.xml", "cutout_00000.xml", "B_00000.xml"]
     theirs = read_with_commonroad_io(paths)
     for p in paths:
         check_same(read_commonroad(p), theirs[str(p)], p.name)

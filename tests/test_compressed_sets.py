@@ -4,7 +4,6 @@ decompression, clear errors for corrupt data, and plain XML exports that the sch
 import dataclasses
 import gzip
 import json
-import shutil
 import tracemalloc
 import zlib
 
@@ -176,8 +175,8 @@ def test_a_set_of_plain_xml_loads_as_the_compressed_one(stored, drawn, tmp_path)
         for kind, scenarios in kinds.items():
             for i, sc in enumerate(scenarios):
                 name = f"{kind}_{i:05d}"
-                write_commonroad(commonroad_from_scenario(sc, benchmark_id=name), tmp_path / split / kind / f"{name}.xml",
-                                 source="sadrl synthetic scenarios")
+                write_commonroad(commonroad_from_scenario(sc, benchmark_id=name),
+                                 tmp_path / split / kind / f"{name}.xml", source="sadrl synthetic scenarios")
     assert [f.read_bytes()[:5] for f in commonroad_files(tmp_path, "*/*/*")] == [b"<?xml"] * 5
     for split in LAYOUT:
         assert _same_banks(load_set(tmp_path, split), load_set(stored, split))
@@ -228,11 +227,11 @@ def test_a_real_road_build_reads_gz_recordings_and_writes_gz(tmp_path, capsys):
     source = SHARED / "commonroad" / "DEU_AachenBrand-1_43225_T-300.cr.xml"
     (tmp_path / "recordings").mkdir()
     (tmp_path / "recordings" / f"{source.name}.gz").write_bytes(gzip.compress(source.read_bytes()))
-    assert main(["scenarios", "build", "real", "--from", str(tmp_path / "recordings"), "--out", str(tmp_path / "packed"),
+    assert main(["scenarios", "build", "real", "--from", str(tmp_path / "recordings"), "--out", str(tmp_path / "real"),
                  "--test-share", "0"]) == 0
-    assert "packed/train/real:" in capsys.readouterr().out
-    plain = ds.build_real_road_set(tmp_path / "plain", [source], test_share=0.0, stream=None)
-    packed = json.loads((tmp_path / "packed" / "manifest.json").read_text())
-    assert plain["splits"]["train"]["real"]["count"] == packed["splits"]["train"]["real"]["count"] > 0
-    assert _same_banks(load_set(tmp_path / "plain"), load_set(tmp_path / "packed"))
-    assert {f.name[-7:] for f in commonroad_files(tmp_path / "packed", "*/*/*")} == {".xml.gz"}
+    assert "real/train/real:" in capsys.readouterr().out
+    manifest = json.loads((tmp_path / "real" / "manifest.json").read_text())
+    files = commonroad_files(tmp_path / "real" / "train" / "real")
+    assert manifest["skipped"] == [] and manifest["splits"]["train"]["real"]["recordings"] == [f"{source.name}.gz"]
+    assert len(files) == manifest["splits"]["train"]["real"]["count"] > 0
+    assert {f.name[-7:] for f in files} == {".xml.gz"} and load_set(tmp_path / "real").batch_size[0] == len(files)

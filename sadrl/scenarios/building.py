@@ -10,9 +10,10 @@ Layout of a set folder::
 
 Sets built before scenarios were compressed hold ``A_00000.xml``; both forms read
 (:func:`~sadrl.scenarios.commonroad_files.commonroad_files`), and ``sadrl scenarios export``
-writes plain XML copies of a set. A build writes into a temporary folder beside the target and renames it at the end, so an
-interrupted build leaves no half set that looks whole. Which drafts a synthetic set keeps is
-:mod:`sadrl.scenarios.selection`; loading a split is :func:`sadrl.scenarios.cache.load_set`.
+writes plain XML copies of a set. A build writes into a temporary folder beside the target and
+renames it at the end, so an interrupted build leaves no half set that looks whole. Which drafts
+a synthetic set keeps is :mod:`sadrl.scenarios.selection`; loading a split is
+:func:`sadrl.scenarios.cache.load_set`.
 """
 
 from __future__ import annotations
@@ -364,7 +365,7 @@ def default_set_dir() -> Path:
     """Where the embedded default set lives: ``$SADRL_DATA/default-v4`` or ``~/.cache/sadrl/default-v4``.
 
     The scenarios are those of earlier builds, only compressed now: a folder built before holds
-    them as plain ``.xml`` and is used as it is (remove it to have it built again, a tenth the size).
+    them as plain ``.xml`` and is used as it is (remove it to have it built again, its scenario files a twentieth the size).
     """
     base = Path(os.environ.get("SADRL_DATA", Path.home() / ".cache" / "sadrl"))
     return base / "default-v4"

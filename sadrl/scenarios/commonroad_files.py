@@ -78,7 +78,8 @@ def read_xml_bytes(path: str | os.PathLike, max_bytes: int) -> bytes:
                         raise CommonRoadError(f"{path}: more than {max_bytes} bytes once decompressed, above the "
                                               "limit (ReadLimits.max_bytes)")
         except EOFError:
-            raise CommonRoadError(f"{path}: gzip data cut short (the file ends before its end-of-stream marker)") from None
+            raise CommonRoadError(f"{path}: gzip data cut short (the file ends before its end-of-stream "
+                                  "marker)") from None
         except (gzip.BadGzipFile, zlib.error) as e:
             raise CommonRoadError(f"{path}: corrupt gzip data: {e}") from None
     return b"".join(chunks)

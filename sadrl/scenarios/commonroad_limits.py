@@ -35,7 +35,7 @@ class ReadLimits:
     ``commonroad-synthetic``) is given in brackets.
 
     Attributes:
-        max_bytes: file size [bytes] (2.0 MB).
+        max_bytes: file size [bytes], of the decompressed XML for a gzip-compressed file (2.0 MB).
         max_tags: tags and attributes, counted as ``<`` and ``=`` in the raw bytes before lxml
             builds a tree (117 143).
         max_depth: element nesting (7).

@@ -51,7 +51,8 @@ def export_set(folder: str | os.PathLike, out: str | os.PathLike, split: Literal
             raise FileNotFoundError(f"{folder}: no split {name!r} in the set")
     files = [f for name in splits for f in commonroad_files(folder / name, "*/*")]
     if not files:
-        raise FileNotFoundError(f"{folder}: no scenario files (SPLIT/KIND/NAME.xml.gz) in {' or '.join(splits) or 'it'}")
+        where = " or ".join(splits) or "it"
+        raise FileNotFoundError(f"{folder}: no scenario files (SPLIT/KIND/NAME.xml.gz) in {where}")
     if out.exists() and not (out.is_dir() and next(out.iterdir(), None) is None):
         raise FileExistsError(f"{out}: exists and is not an empty folder (export writes into a new or empty one)")
     written = []
