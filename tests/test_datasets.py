@@ -53,7 +53,7 @@ def test_a_set_follows_the_umask(built):
     out, _ = built
     files = [p for p in out.rglob("*") if p.is_file()]
     folders = [out, *(p for p in out.rglob("*") if p.is_dir())]
-    assert {p.name for p in files} >= {"manifest.json", ".bank-A-B-cutout.pt", "A_00000.xml.gz"}
+    assert {p.name for p in files} >= {"manifest.json", ".bank-A-B-cutout.pt.gz", "A_00000.xml.gz"}
     assert {mode(p) for p in files} == {0o644} and {mode(p) for p in folders} == {0o755}
 
 
@@ -97,7 +97,7 @@ def test_load_uses_the_cache_until_a_file_changes(built, monkeypatch):
 def test_a_corrupt_cache_is_rebuilt(built):
     out, _ = built
     cache.load_set(out, "test", kinds=["B"])
-    (out / "test" / ".bank-B.pt").write_bytes(b"not a checkpoint")
+    (out / "test" / ".bank-B.pt.gz").write_bytes(b"not a checkpoint")
     assert cache.load_set(out, "test", kinds=["B"]).batch_size[0] == 1
 
 
@@ -308,3 +308,15 @@ def test_a_lane_change_only_scenario_needs_6_5_s_before_the_maintain_collision(m
     # The next 8 drafts, with a longer reaction time: 6.6 s is too little now.
     accepted, stats = selection.select_scenarios("A", 2, torch.Generator(), None, exclude_easy=True, min_reaction=6.7)
     assert [sc.horizon for sc in accepted] == [103, 103] and stats["too_little_time"] == 4
+
+
+def test_the_bank_cache_is_compressed_and_one_that_inflates_too_far_is_rebuilt(built, monkeypatch):
+    out, _ = built
+    first = cache.load_set(out, "test", kinds=["B"])
+    path = out / "test" / ".bank-B.pt.gz"
+    assert path.read_bytes()[:2] == b"\x1f\x8b" and not (out / "test" / ".bank-B.pt").exists()
+    monkeypatch.setattr(cache, "MAX_INFLATION", 1)  # any real cache inflates more than 1x
+    rebuilt = []
+    monkeypatch.setattr(cache, "make_bank", lambda scenarios: rebuilt.append(1) or make_bank(scenarios))
+    again = cache.load_set(out, "test", kinds=["B"])
+    assert rebuilt and torch.equal(again.veh_x, first.veh_x)

@@ -6,7 +6,7 @@ Layout of a set folder::
       manifest.json            counts, seeds, parameter ranges, verification figures
       train/A/A_00000.xml.gz   one gzip-compressed CommonRoad 2020a file per scenario
       test/A/...
-      train/.bank-<kinds>.pt   cache of the padded bank (:mod:`sadrl.scenarios.cache`)
+      train/.bank-<kinds>.pt.gz   cache of the padded bank (:mod:`sadrl.scenarios.cache`)
 
 Sets built before scenarios were compressed hold ``A_00000.xml``; both forms read
 (:func:`~sadrl.scenarios.commonroad_files.commonroad_files`), and ``sadrl scenarios export``

@@ -1,8 +1,11 @@
 """A split of a set as one bank, through a cache of the padded tensors beside the files.
 
-``SPLIT/.bank-<kinds>.pt`` holds the bank of the split's files of those kinds, keyed by the
+``SPLIT/.bank-<kinds>.pt.gz`` holds the bank of the split's files of those kinds, keyed by the
 files' names, sizes and modification times and by the time step; :func:`load_set` reads it
-(``torch.load(weights_only=True)``) when it matches the files and rebuilds it otherwise.
+(``torch.load(weights_only=True)``) when it matches the files and rebuilds it otherwise. It is
+gzip-compressed (level 1: a ninth of the tensors' size, a tenth of a second for the default
+set's training split) and decompressed up to ``MAX_INFLATION`` times its size; a cache that
+inflates further, is corrupt or is foreign is never trusted, but rebuilt from the files.
 """
 
 from __future__ import annotations
@@ -16,13 +19,15 @@ from pathlib import Path
 import torch
 
 from sadrl.envs.bank import ScenarioBank
-from sadrl.io import atomic_write_bytes
+from sadrl.io import atomic_write_gzip
 from sadrl.scenarios.builders import make_bank
-from sadrl.scenarios.commonroad_files import commonroad_files
+from sadrl.scenarios.commonroad_files import commonroad_files, read_xml_bytes
 from sadrl.scenarios.commonroad_read import read_commonroad
 from sadrl.scenarios.from_commonroad import scenario_from_commonroad
 
 __all__ = ["load_set", "split_kinds", "write_cache"]
+
+MAX_INFLATION = 256  # decompressed / compressed bytes of a cache that is still read
 
 
 def _fingerprint(files: list[Path]) -> str:
@@ -47,7 +52,8 @@ def load_set(folder: str | os.PathLike, split: str = "train", kinds: list[str] |
     cache = _cache_path(root, kinds)
     if cache.exists():
         try:
-            data = torch.load(cache, weights_only=True)
+            raw = read_xml_bytes(cache, max_bytes=MAX_INFLATION * cache.stat().st_size)
+            data = torch.load(io.BytesIO(raw), weights_only=True)
             if data.get("fingerprint") == _fingerprint(files) and data.get("dt") == dt:
                 return ScenarioBank(**data["fields"], batch_size=[len(files)]).validate()
         except Exception:  # a corrupt or foreign cache is rebuilt, never trusted
@@ -69,7 +75,7 @@ def _split_files(root: Path, kinds: list[str]) -> list[Path]:
 
 
 def _cache_path(root: Path, kinds: list[str]) -> Path:
-    return root / f".bank-{'-'.join(kinds)}.pt"
+    return root / f".bank-{'-'.join(kinds)}.pt.gz"
 
 
 def write_cache(root: Path, kinds: list[str], bank: ScenarioBank, dt: float) -> None:
@@ -77,4 +83,6 @@ def write_cache(root: Path, kinds: list[str], bank: ScenarioBank, dt: float) -> 
     fields = {f.name: getattr(bank, f.name) for f in dataclasses.fields(ScenarioBank)}
     buf = io.BytesIO()
     torch.save({"fingerprint": _fingerprint(_split_files(root, kinds)), "dt": dt, "fields": fields}, buf)
-    atomic_write_bytes(_cache_path(root, kinds), buf.getvalue())
+    path = _cache_path(root, kinds)
+    atomic_write_gzip(path, buf.getvalue(), level=1)
+    path.with_suffix("").unlink(missing_ok=True)  # an uncompressed cache of earlier versions
