@@ -101,7 +101,9 @@ def evaluate(
             ``"action"`` on a plain :class:`~sadrl.envs.HighwayEnv`.
         bank: the scenarios.
         batch_size: scenarios run at once.
-        config, options, shield: environment, option and shield settings.
+        config, options, shield: environment, option and shield settings; None for options and
+            shield: the policy's ``option_config`` and ``shield_config`` where it has them (a
+            checkpoint's, see :func:`sadrl.evaluation_report.load_policy`), else the defaults.
         device: where to run (default: CPU).
         deterministic: run stochastic policies in their deterministic mode.
         progress: hears ``progress(k)`` as ``k`` more episodes end (``S`` in all).
@@ -110,6 +112,8 @@ def evaluate(
         The termination reason, length and shield interventions of every episode, and whether
         its collision (if it ended in one) was the ego's fault.
     """
+    options = options or getattr(policy, "option_config", None)  # a checkpoint's own (see load_policy)
+    shield = shield or getattr(policy, "shield_config", None)
     S = bank.batch_size[0]
     B = max(1, min(S, batch_size))
     if hierarchical:

@@ -79,9 +79,20 @@ def checkpoint_policy(path: str, bank: ScenarioBank) -> tuple[TensorDictModuleBa
     else:
         policy = make_option_actor(env, tuple(network["hidden"]))
         policy.load_state_dict(state["actor"])
-    # It decides as it was trained to (checkpoints from before options held decided at every step).
+    # It decides as it was trained to (checkpoints from before options held decided at every step),
+    # with the options and the shield it was trained with.
     policy.decision_period = float(config.get("options", {}).get("decision_period", 0.0))
+    policy.option_config, policy.shield_config = trained_settings(config)
     return policy, True
+
+
+def trained_settings(config: dict):
+    """The :class:`OptionConfig` and :class:`ShieldConfig` of a checkpoint's config (defaults where it has none)."""
+    from sadrl.modules.options import OptionConfig
+    from sadrl.modules.shield import ShieldConfig
+
+    options = {k: tuple(v) if isinstance(v, list) else v for k, v in (config.get("options") or {}).items()}
+    return OptionConfig(**options), ShieldConfig(**(config.get("shield") or {}))
 
 
 def evaluate_sets(policies: list[str], banks: dict[str, ScenarioBank], stream=STDERR) -> list[dict]:

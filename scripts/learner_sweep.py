@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -52,6 +53,8 @@ SETTINGS = {
     "flat, 256x8, entropy 0.001": ["options.decision_period=0.1", "env.batch_size=256",
                                    "collector.frames_per_batch=2048", "loss.entropy_coeff=0.001"],
     "defaults": [],
+    "defaults, 3x10^6 frames": ["collector.total_frames=3e6"],
+    "defaults, shield: lead brakes at 8 m/s^2": ["shield.lead_decel=8"],
 }
 BASELINES = ("maintain", "random", "random-per-step", "untrained", "rule-based")
 
@@ -96,6 +99,7 @@ def main() -> int:
     ap.add_argument("--source", default=None,
                     help="train on this set folder instead of the default set (labels say so)")
     ap.add_argument("--json", default="results/learner/sweep.json")
+    ap.add_argument("--keep", default=None, help="keep each run's checkpoint here (LABEL/seedK.pt), to evaluate again")
     args = ap.parse_args()
     torch.set_num_threads(1)
     out = ROOT / args.json
@@ -121,6 +125,10 @@ def main() -> int:
                 ckpt, wall, info = train_once(overrides, seed, Path(tmp))
                 result = evaluate_policy(str(ckpt), banks)
                 state = torch.load(ckpt, weights_only=True, map_location="cpu")
+                if args.keep:
+                    kept = Path(args.keep) / label.replace(" ", "").replace(",", "_") / f"seed{seed}.pt"
+                    kept.parent.mkdir(parents=True, exist_ok=True)
+                    shutil.copy2(ckpt, kept)
             data["runs"].append({"setting": label, "overrides": overrides, "seed": seed, "wall_s": wall,
                                  "frames": int(state["frames"]), "optimiser_steps": _steps(state), **info,
                                  "test": result})

@@ -184,3 +184,30 @@ def test_shield_without_pilot_state_raises_a_clear_error():
     env = TransformedEnv(base, Compose(pilot_primer(base.batch_size), Shield.for_env(base, Pilot.for_env(base))))
     td = env.reset()
     assert (td["pilot", "direction"] == 0).all() and td["action_mask"].shape == (1, 12) and td["action_mask"].any()
+
+
+@pytest.mark.parametrize("gap, expected", [
+    (7.0, {"brake", "hard_brake"}),
+    (8.3, {"maintain", "brake", "hard_brake"}),
+    (9.0, {"accelerate", "maintain", "brake", "hard_brake"}),
+])
+def test_following_distance_rule_against_a_hand_computation(gap, expected):
+    """Ego and lead at 30 m/s; after 0.1 s of an option the ego brakes at 8 m/s^2 and the lead may too.
+
+    Needed gap = travelled in 0.1 s + the ego's stop from its speed then - the lead's stop + 5 m:
+    maintain 3 + 56.25 - 56.25 + 5 = 8.0 m; accelerate 3.0075 + 30.15^2/16 - 56.25 + 5 = 8.51 m;
+    brake (3.5) 6.68 m; hard brake 5.0 m.
+    """
+    sc = free_road_goal(speed=30.0, goal=(990.0, 1000.0), horizon=300, num_lanes=1, lane=0)
+    sc.tracks = [follow_lane(sc.lanes[0], 50.0 + 4.508 + gap, 30.0, sc.horizon + 1, sc.dt)]
+    on, _ = make_env(bank(sc), shield=ShieldConfig(lead_decel=8.0))
+    assert {o.split("/")[1] for o in allowed(on.reset())} == expected
+    off, _ = make_env(bank(sc))  # at constant speeds nobody meets: everything allowed
+    assert {o.split("/")[1] for o in allowed(off.reset())} == {"accelerate", "maintain", "brake", "hard_brake"}
+
+
+def test_following_distance_rule_keeps_the_least_unsafe_option_when_none_is_safe():
+    sc = free_road_goal(speed=30.0, goal=(990.0, 1000.0), horizon=300, num_lanes=1, lane=0)
+    sc.tracks = [follow_lane(sc.lanes[0], 50.0 + 4.508 + 3.0, 30.0, sc.horizon + 1, sc.dt)]  # 3 m < 5 m
+    env, _ = make_env(bank(sc), shield=ShieldConfig(lead_decel=8.0))
+    assert allowed(env.reset()) == {"keep_lane/hard_brake"}

@@ -53,6 +53,11 @@ class ShieldConfig:
         horizon: length of the longitudinal prediction [s].
         enabled: if False the mask allows every option and nothing is replaced (the pilot
             still never starts a change towards a missing lane).
+        lead_decel: if positive, the following-distance rule: an option is unsafe where,
+            after it runs for ``reaction_time``, the ego braking as hard as the hardest
+            longitudinal part could not stop ``min_gap`` behind the lead of the lane it drives
+            in, should the lead brake at this deceleration [m/s^2] (RSS's longitudinal rule). 0: off.
+        reaction_time: the time an option runs before the ego could brake [s].
     """
 
     min_gap: float = 5.0
@@ -60,11 +65,16 @@ class ShieldConfig:
     min_lane_change_speed: float = 8.0
     horizon: float = 3.0
     enabled: bool = True
+    lead_decel: float = 0.0
+    reaction_time: float = 0.1
 
     def __post_init__(self):
         for name in ("min_gap", "min_ttc", "horizon"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"ShieldConfig.{name} must be positive, got {getattr(self, name)}")
+        for name in ("lead_decel", "reaction_time"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"ShieldConfig.{name} must be >= 0, got {getattr(self, name)}")
 
 
 def crossing_times(lane_width: Tensor, ego_width: float, duration: float) -> tuple[Tensor, Tensor]:
@@ -206,6 +216,9 @@ def _option_mask_core(ego: Tensor, neighbors: Tensor, direction: Tensor, target:
     idle_times = (own_all, torch.minimum(own_until, left_from), torch.minimum(own_until, right_from))
     rows = [torch.where(active, running, t_lat) for t_lat in idle_times]  # 3 x (4, B)
     collision_time = torch.cat(rows, dim=0)  # (12, B), option order
+    if cfg.lead_decel > 0:
+        collision_time = torch.minimum(collision_time, _following_time(v, gap, rel, present, accel, cfg, direction,
+                                                                             active & ~crossed, -min(options.accelerations)))
     lat_mask = torch.cat([ok.expand(n_lon, -1) for ok in lat_ok], dim=0)
     masked = torch.where(lat_mask, collision_time, -torch.inf)
     best = masked[0]
@@ -213,6 +226,32 @@ def _option_mask_core(ego: Tensor, neighbors: Tensor, direction: Tensor, target:
         best = torch.maximum(best, masked[k])
     mask = lat_mask & (collision_time >= best)
     return mask.to(dt_).t(), collision_time.t(), abort.to(dt_)
+
+
+def _following_time(v: Tensor, gap: Tensor, rel: Tensor, present: Tensor, accel: Tensor, cfg: ShieldConfig,
+                    direction: Tensor, before_crossing: Tensor, brake: float) -> Tensor:
+    """``(12, B)``: ``horizon * gap / needed`` where an option leaves less than the RSS distance to a lead, else inf.
+
+    The lead watched: keep lane (and a running change), the own lane's; a new change, the target
+    lane's lead; a running change the target lane's lead until the ego has crossed into it.
+    """
+    rho = cfg.reaction_time
+    a = accel[:, None]  # (4, 1)
+    v_r = (v + a * rho).clamp_min(0.0)  # (4, B) after the reaction time
+    travelled = torch.where(v_r > 0, v * rho + 0.5 * a * rho * rho, v * v / (2 * (-a).clamp_min(1e-6)))
+    ego_stop = travelled + v_r * v_r / (2 * brake)
+    rows = []
+    for slot in ("lead", "left_lead", "right_lead"):
+        k = ob.SLOT_INDEX[slot]
+        v_lead = (v + rel[k]).clamp_min(0.0)
+        needed = (ego_stop - v_lead * v_lead / (2 * cfg.lead_decel)).clamp_min(0.0) + cfg.min_gap
+        t = torch.where(present[k] & (gap[k] < needed), cfg.horizon * gap[k] / needed, torch.inf)
+        rows.append(t)
+    own, left, right = rows
+    running = torch.where(before_crossing, torch.where(direction > 0, left, right), own)
+    active = direction != 0
+    own = torch.where(active, running, own)
+    return torch.cat((own, torch.where(active, running, left), torch.where(active, running, right)), dim=0)
 
 
 def safest_allowed(option: Tensor, mask: Tensor) -> Tensor:
