@@ -213,23 +213,25 @@ def _render_video(sc, args: argparse.Namespace) -> int:
 def _evaluate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    import torch
+
     from sadrl.evaluation_report import evaluate_sets, markdown_table, write_report
     from sadrl.scenarios.building import ensure_default_set
-    from sadrl.scenarios.cache import load_set
+    from sadrl.scenarios.cache import load_set, split_kinds
 
     for spec in args.policies:  # before the sets load (or the default set is built)
         if spec.endswith(".pt") and not Path(spec).is_file():
             raise UserError(f"{spec}: no such checkpoint")
-    banks = {}
-    for folder in args.sets:
+    torch.set_num_threads(args.threads)
+    banks, kinds = {}, {}
+    for folder in args.sets:  # one bank per split, all kinds; the report splits it by kind
         path = ensure_default_set() if folder == "default" else Path(folder)
-        kinds = sorted(p.name for p in (path / args.split).iterdir() if p.is_dir()) if (path / args.split).is_dir() else []
-        if not kinds:
+        if not (path / args.split).is_dir() or not any(p.is_dir() for p in (path / args.split).iterdir()):
             raise UserError(f"{path}: no split {args.split!r} with scenarios")
-        for kind in kinds:
-            banks[f"{path.name}/{args.split}/{kind}"] = load_set(path, args.split, kinds=[kind])
+        name = f"{path.name}/{args.split}"
+        banks[name], kinds[name] = load_set(path, args.split), split_kinds(path, args.split)
     try:
-        rows = evaluate_sets(args.policies, banks)
+        rows = evaluate_sets(args.policies, banks, kinds=kinds, batch_size=args.batch)
     except RuntimeError as e:  # a checkpoint that does not fit its config (load_state_dict)
         raise UserError(f"evaluate: {e}") from e
     print(markdown_table(rows), end="")
@@ -318,6 +320,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--sets", nargs="+", default=["default"], help="scenario set folders (default: the embedded set)")
     ev.add_argument("--split", default="test", help="split to evaluate (default: test)")
     ev.add_argument("--out", default="results/evaluation", help="writes OUT.md and OUT.csv")
+    ev.add_argument("--batch", type=_POSITIVE, default=4096, help="sub-envs run at once, rows of policies x scenarios")
+    ev.add_argument("--threads", type=_POSITIVE, default=1,
+                    help="torch threads (default 1: at these batch sizes more threads rarely pay)")
     ev.set_defaults(func=_evaluate)
     exp = sub.add_parser("experiment", help="run (or continue) one of the paper's experiments, configs/experiments/NAME.yaml")
     exp.add_argument("name", help="overfitting, generalisation, seeds, ablation_no_hierarchy, no_synthetic, or a .yaml")

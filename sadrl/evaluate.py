@@ -19,11 +19,11 @@ from sadrl.envs.config import HighwayConfig
 from sadrl.envs.fault import collision_at_fault
 from sadrl.envs.highway import HighwayEnv
 from sadrl.envs.metrics import REASONS, Termination
-from sadrl.modules.hierarchy import hierarchical_policy, make_env
+from sadrl.modules.hierarchy import PolicyMux, hierarchical_policy, make_env, policy_period
 from sadrl.modules.options import OptionConfig
 from sadrl.modules.shield import ShieldConfig
 
-__all__ = ["EvalResult", "evaluate"]
+__all__ = ["EvalResult", "evaluate", "evaluate_policies"]
 
 
 @dataclass
@@ -48,6 +48,11 @@ class EvalResult:
         if self.at_fault is None:
             self.at_fault = torch.zeros_like(self.codes, dtype=torch.bool)
         self.counts = {r: int((self.codes == int(Termination[r.upper()])).sum()) for r in REASONS}
+
+    def subset(self, index: slice | Tensor) -> "EvalResult":
+        """The episodes at ``index`` (a slice, long indices or a bool mask) as a result of their own."""
+        return EvalResult(codes=self.codes[index], steps=self.steps[index], interventions=self.interventions[index],
+                          at_fault=self.at_fault[index])
 
     @property
     def at_fault_share(self) -> float:
@@ -117,20 +122,87 @@ def evaluate(
         run = hierarchical_policy(policy, pilot)
     else:
         env, run = HighwayEnv(bank, batch_size=B, config=config, device=device), policy
+    scenarios = torch.arange(S, device=env.device)
+    return _run_rows(env, run, bank, scenarios, hierarchical=hierarchical, config=config,
+                     deterministic=deterministic, progress=progress)
+
+
+@torch.no_grad()
+def evaluate_policies(
+    policies: list[TensorDictModuleBase],
+    bank: ScenarioBank,
+    *,
+    batch_size: int = 4096,
+    config: HighwayConfig | None = None,
+    options: OptionConfig | None = None,
+    shield: ShieldConfig | None = None,
+    device: torch.device | str | None = None,
+    deterministic: bool = True,
+    progress: Callable[[int], None] | None = None,
+) -> list[EvalResult]:
+    """Run several high-level policies once on every scenario of ``bank``, in one batch on one env.
+
+    The sub-envs are the rows ``policies x scenarios`` (policy-major), ``batch_size`` at a time;
+    a :class:`~sadrl.modules.hierarchy.PolicyMux` gives each row its policy's option, and each
+    row holds options for its own policy's period (:func:`~sadrl.modules.hierarchy.policy_period`).
+    A deterministic policy (maintain, the rule-based driver, a greedy checkpoint) gets the
+    result :func:`evaluate` gives it alone; a stochastic one (the random baseline) draws for the
+    whole batch, so its episodes differ from running alone, but are the same for the same seed
+    and ``batch_size``.
+
+    Args:
+        policies: high-level policies that write ``"option"`` (none for continuous control).
+        bank: the scenarios.
+        batch_size: rows run at once.
+        config, options, shield, device, deterministic: as for :func:`evaluate`.
+        progress: hears ``progress(k)`` as ``k`` more episodes end (``len(policies) * S`` in all).
+
+    Returns:
+        One :class:`EvalResult` per policy, in order.
+    """
+    S, P = bank.batch_size[0], len(policies)
+    B = max(1, min(S * P, batch_size))
+    env, pilot = make_env(bank, batch_size=B, config=config, device=device, options=options, shield=shield)
     dev = env.device
-    codes = torch.zeros(S, dtype=torch.long, device=dev)
-    steps = torch.zeros(S, dtype=torch.long, device=dev)
-    interventions = torch.zeros(S, dtype=torch.long, device=dev)
-    at_fault = torch.zeros(S, dtype=torch.bool, device=dev)
+    periods = torch.tensor([policy_period(p, pilot) for p in policies], device=dev)
+    rows = torch.arange(P, device=dev).repeat_interleave(S)
+    mux = PolicyMux(policies, rows[:B], option_key=pilot.option_key)
+    run = hierarchical_policy(mux, pilot, decision_period=periods[rows[:B]])
+    rule = run.module[1]
+
+    def select(chunk: Tensor) -> None:  # the policy and period of each sub-env in this batch
+        mux.rows, rule.period = rows[chunk], periods[rows[chunk]]
+
+    result = _run_rows(env, run, bank, torch.arange(S, device=dev).repeat(P), config=config,
+                       deterministic=deterministic, progress=progress, select=select)
+    return [result.subset(slice(i * S, (i + 1) * S)) for i in range(P)]
+
+
+def _run_rows(env, run, bank: ScenarioBank, scenarios: Tensor, *, hierarchical: bool = True,
+              config: HighwayConfig | None = None, deterministic: bool = True,
+              progress: Callable[[int], None] | None = None,
+              select: Callable[[Tensor], None] | None = None) -> EvalResult:
+    """One episode of each row, row ``r`` on scenario ``scenarios[r]``, ``env.batch_size`` rows at a time.
+
+    ``select(chunk)`` hears the row indices of each batch (padded by repeating its last row) before it runs.
+    """
+    R, B, dev = len(scenarios), env.batch_size[0], env.device
+    codes = torch.zeros(R, dtype=torch.long, device=dev)
+    steps = torch.zeros(R, dtype=torch.long, device=dev)
+    interventions = torch.zeros(R, dtype=torch.long, device=dev)
+    at_fault = torch.zeros(R, dtype=torch.bool, device=dev)
     vehicle = (config or HighwayConfig()).vehicle
     limit = int(bank.horizon.max()) + 1
     mode = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
     base = getattr(env, "base_env", env)
     with set_exploration_type(mode):
-        for start in range(0, S, B):
-            idx = torch.arange(start, min(start + B, S), device=dev)
+        for start in range(0, R, B):
+            idx = torch.arange(start, min(start + B, R), device=dev)
             n = len(idx)
-            base.fix_scenarios(torch.cat((idx, idx[-1].expand(B - n))))
+            chunk = torch.cat((idx, idx[-1].expand(B - n)))
+            if select is not None:
+                select(chunk)
+            base.fix_scenarios(scenarios[chunk])
             td = env.reset()
             code = torch.zeros(B, dtype=torch.long, device=dev)
             length = torch.zeros(B, dtype=torch.long, device=dev)

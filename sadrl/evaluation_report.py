@@ -13,7 +13,7 @@ from tensordict.nn import TensorDictModuleBase
 
 from sadrl.envs.bank import ScenarioBank
 from sadrl.envs.metrics import REASONS
-from sadrl.evaluate import evaluate
+from sadrl.evaluate import EvalResult, evaluate, evaluate_policies
 from sadrl.io import STDERR, atomic_write_text, progress_bar
 
 __all__ = ["load_policy", "evaluate_sets", "markdown_table", "csv_text"]
@@ -84,23 +84,48 @@ def checkpoint_policy(path: str, bank: ScenarioBank) -> tuple[TensorDictModuleBa
     return policy, True
 
 
-def evaluate_sets(policies: list[str], banks: dict[str, ScenarioBank], stream=STDERR) -> list[dict]:
-    """One row per policy and set: scenarios, G in percent and the share of every reason.
+def evaluate_sets(policies: list[str], banks: dict[str, ScenarioBank], stream=STDERR,
+                  kinds: dict[str, list[str]] | None = None, batch_size: int = 4096) -> list[dict]:
+    """One row per policy and set (per kind of scenario, where ``kinds`` gives them): scenarios, G in
+    percent and the share of every reason.
 
+    The option policies run together on each bank (:func:`~sadrl.evaluate.evaluate_policies`,
+    ``batch_size`` rows of policies x scenarios at once); a continuous-control checkpoint runs alone.
+    ``kinds[name]``, where given, is the kind of each scenario of ``banks[name]`` in order (as
+    :func:`~sadrl.scenarios.cache.split_kinds` lists them): its rows are named ``name/kind``.
     A progress bar of the episodes run goes to ``stream`` (None: none; see :func:`sadrl.io.progress_bar`).
     """
-    rows = []
+    kinds = kinds or {}
+    results: dict[tuple[str, str], EvalResult] = {}
     total = len(policies) * sum(bank.batch_size[0] for bank in banks.values())
     with progress_bar(total, "evaluating", stream, unit="episode") as bar:
-        for spec in policies:
-            for name, bank in banks.items():
+        for name, bank in banks.items():
+            loaded = {spec: load_policy(spec, bank) for spec in policies}
+            options = [spec for spec in policies if loaded[spec][1]]
+            if options:
+                bar.set_postfix_str(f"{', '.join(options)} on {name}", refresh=False)
+                together = evaluate_policies([loaded[spec][0] for spec in options], bank, batch_size=batch_size,
+                                             progress=bar.update)
+                results.update({(spec, name): r for spec, r in zip(options, together)})
+            for spec in (spec for spec in policies if not loaded[spec][1]):
                 bar.set_postfix_str(f"{spec} on {name}", refresh=False)
-                policy, hierarchical = load_policy(spec, bank)
-                result = evaluate(policy, bank, hierarchical=hierarchical, progress=bar.update)
-                rows.append({"policy": spec, "set": name, "scenarios": result.episodes,
-                             "G_percent": 100.0 * result.goal_rate, **{r: s for r, s in result.shares.items()},
-                             "collision_at_fault": result.at_fault_share})
+                results[spec, name] = evaluate(loaded[spec][0], bank, hierarchical=False, progress=bar.update)
+    rows = []
+    for spec in policies:
+        for name in banks:
+            result = results[spec, name]
+            if name not in kinds:
+                rows.append(_row(spec, name, result))
+                continue
+            of = kinds[name]
+            for kind in dict.fromkeys(of):
+                rows.append(_row(spec, f"{name}/{kind}", result.subset(torch.tensor([k == kind for k in of]))))
     return rows
+
+
+def _row(spec: str, name: str, result: EvalResult) -> dict:
+    return {"policy": spec, "set": name, "scenarios": result.episodes, "G_percent": 100.0 * result.goal_rate,
+            **{r: s for r, s in result.shares.items()}, "collision_at_fault": result.at_fault_share}
 
 
 #: Columns of the Markdown table after G: every reason, the at-fault part of the collisions after them.

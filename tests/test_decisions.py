@@ -168,3 +168,18 @@ def test_replay_transitions_run_from_decision_to_decision():
     # Where each option ended: the next decision's state, the episode's end, the batch's end.
     assert out["next", "obs"][:, 0].tolist() == [3.0, 5.0, 6.0]
     assert out["next", "done"][:, 0].tolist() == [False, True, False]
+
+
+def test_each_row_holds_for_its_own_period():
+    # Row 0 decides at every step (period 0), row 1 holds for 1 s; each as the float period gives it alone.
+    proposals = [KEEP_ACC if t % 2 else KEEP_BRAKE for t in range(25)]
+    running, remaining = torch.zeros(2, dtype=torch.long), torch.zeros(2)
+    period = torch.tensor([0.0, 1.0])
+    decided = []
+    for p in proposals:
+        running, decision, remaining = decide(torch.tensor([p, p]), running, remaining, torch.zeros(2, dtype=torch.long),
+                                              None, period, DT)
+        decided.append(decision.tolist())
+    for row, alone in ((0, 0.0), (1, 1.0)):
+        assert [d[row] for d in decided] == run_rule(proposals, [0] * 25, period=alone)[1]
+    assert all(d[0] for d in decided) and [t for t, d in enumerate(decided) if d[1]] == [0, 10, 20]

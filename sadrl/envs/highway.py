@@ -25,7 +25,9 @@ from sadrl.envs.dynamics import rk4_step
 from sadrl.envs.geometry import wrap_angle
 from sadrl.envs.metrics import Termination, collides, offroad, termination_code, termination_reward
 from sadrl.envs.render import FrameStyle, StateRenderer
-from sadrl.envs.road import Road, cached_lane_coordinates, offsets_on_lanes, project_onto_lanes, project_points
+from sadrl.envs.road import (
+    Road, cached_lane_coordinates, offsets_on_lanes, project_onto_lanes, project_points, tracking_window,
+)
 from sadrl.envs.state import EgoState, HighwayState
 from sadrl.envs.traffic import build_traffic_index, collision_candidates, lane_neighbors
 
@@ -104,15 +106,12 @@ class HighwayEnv(EnvBase):
     # ------------------------------------------------------------------ set-up
     def _prepare(self, bank: ScenarioBank) -> None:
         """Tensors derived once from the bank: flat lanes, other vehicles' lane coordinates."""
-        S, N, T = bank.veh_x.shape
+        S, _, T = bank.veh_x.shape
         self._road = Road.from_lanes(bank.lane_xy, bank.lane_width, bank.lane_valid)
         scen = torch.arange(S, device=self.device)
         # Other vehicles in lane coordinates and orderings along the road, computed once:
         # they replay their recordings.
-        seg_len = max(self._road.min_segment_length(), 1e-3)
-        fastest = float(bank.veh_v.masked_fill(~bank.veh_valid, 0).abs().max()) if N else 0.0
-        k_veh = math.ceil(max(fastest, 1.0) * 1.25 * float(bank.dt.max()) / seg_len) + 1
-        veh_s, veh_d, veh_lane = cached_lane_coordinates(self._road, bank, k_veh)
+        veh_s, veh_d, veh_lane = cached_lane_coordinates(self._road, bank, tracking_window(self._road, bank))
         vp = self.config.vehicle
         self._traffic = build_traffic_index(
             bank.veh_x, bank.veh_y, bank.veh_yaw, bank.veh_v, bank.veh_valid, bank.veh_length, bank.veh_width,
@@ -121,6 +120,7 @@ class HighwayEnv(EnvBase):
         # Segments examined each step around the last step's segment: enough for one step
         # of travel at top speed.
         travel = self.config.vehicle.v_max * float(bank.dt.max())
+        seg_len = max(self._road.min_segment_length(), 1e-3)
         k_c = math.ceil(travel / seg_len)
         self._window_centre = torch.arange(-k_c, k_c + 1, device=self.device)
         self._lane_length = self._road.lane_length()

@@ -8,6 +8,7 @@ trajectories, the ego's initial state).
 
 from __future__ import annotations
 
+import math
 from collections import OrderedDict
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -19,7 +20,8 @@ from sadrl.envs.bank import ScenarioBank
 from sadrl.envs.geometry import project_to_segments, wrap_angle
 
 __all__ = ["Road", "LaneProjection", "project_onto_lanes", "offsets_on_lanes", "nearest_segments", "project_points",
-           "track_lane_coordinates", "cached_lane_coordinates"]
+           "track_lane_coordinates", "tracking_window", "cached_lane_coordinates", "bank_lane_coordinates",
+           "remember_lane_coordinates"]
 
 # Columns of Road.segments.
 _AX, _AY, _UX, _UY, _LEN, _S0, _W0, _W1, _HEAD, _CURV = range(10)
@@ -280,6 +282,13 @@ def track_lane_coordinates(road: Road, ref_lane: Tensor, x: Tensor, y: Tensor, v
     return torch.stack(out_s, -1), torch.stack(out_d, -1), torch.stack(out_lane, -1)
 
 
+def tracking_window(road: Road, bank: ScenarioBank) -> int:
+    """Segments :func:`track_lane_coordinates` searches either way: one step of the fastest recorded vehicle."""
+    seg_len = max(road.min_segment_length(), 1e-3)
+    fastest = float(bank.veh_v.masked_fill(~bank.veh_valid, 0).abs().max()) if bank.veh_v.shape[1] else 0.0
+    return math.ceil(max(fastest, 1.0) * 1.25 * float(bank.dt.max()) / seg_len) + 1
+
+
 #: Recent results of :func:`track_lane_coordinates`, keyed by the bank tensors they came from.
 _LANE_COORDS: OrderedDict = OrderedDict()
 _LANE_COORDS_SIZE = 2
@@ -293,13 +302,43 @@ def cached_lane_coordinates(road: Road, bank: ScenarioBank, window: int):
     every in-place change), shape and device; the entry holds the tensors themselves, so a key
     cannot be reused by a new tensor at a freed address.
     """
-    tensors = (bank.veh_x, bank.veh_y, bank.veh_valid, bank.ref_lane, bank.lane_xy, bank.lane_width, bank.lane_valid)
-    key = tuple((t.data_ptr(), t._version, tuple(t.shape), str(t.device)) for t in tensors) + (window,)
+    tensors, key = _coords_key(bank, window)
     if key in _LANE_COORDS:
         _LANE_COORDS.move_to_end(key)
         return _LANE_COORDS[key][1]
     out = track_lane_coordinates(road, bank.ref_lane, bank.veh_x, bank.veh_y, bank.veh_valid, window)
+    _remember(tensors, key, out)
+    return out
+
+
+def bank_lane_coordinates(bank: ScenarioBank) -> tuple[int, tuple[Tensor, Tensor, Tensor]]:
+    """``(window, (s, d, lane))``: the other vehicles' lane coordinates a :class:`~sadrl.envs.HighwayEnv`
+    on ``bank`` uses (through :func:`cached_lane_coordinates`), and the tracking window they took."""
+    road = Road.from_lanes(bank.lane_xy, bank.lane_width, bank.lane_valid)
+    window = tracking_window(road, bank)
+    return window, cached_lane_coordinates(road, bank, window)
+
+
+def remember_lane_coordinates(bank: ScenarioBank, window: int, coords: tuple[Tensor, Tensor, Tensor]) -> bool:
+    """Take ``coords`` (saved from :func:`bank_lane_coordinates` on the same scenarios) as the lane
+    coordinates of ``bank``, so that envs built on it skip the tracking; False (and nothing kept)
+    where they do not fit: another window or shape."""
+    road = Road.from_lanes(bank.lane_xy, bank.lane_width, bank.lane_valid)
+    shape = bank.veh_x.shape
+    if window != tracking_window(road, bank) or any(c.shape != shape for c in coords):
+        return False
+    s, d, lane = coords
+    tensors, key = _coords_key(bank, window)
+    _remember(tensors, key, (s.to(bank.veh_x), d.to(bank.veh_x), lane.to(bank.veh_x.device, torch.long)))
+    return True
+
+
+def _coords_key(bank: ScenarioBank, window: int) -> tuple[tuple, tuple]:
+    tensors = (bank.veh_x, bank.veh_y, bank.veh_valid, bank.ref_lane, bank.lane_xy, bank.lane_width, bank.lane_valid)
+    return tensors, tuple((t.data_ptr(), t._version, tuple(t.shape), str(t.device)) for t in tensors) + (window,)
+
+
+def _remember(tensors: tuple, key: tuple, out: tuple) -> None:
     _LANE_COORDS[key] = (tensors, out)
     while len(_LANE_COORDS) > _LANE_COORDS_SIZE:
         _LANE_COORDS.popitem(last=False)
-    return out

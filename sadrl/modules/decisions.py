@@ -37,7 +37,7 @@ HOLD_STATE = ("option", "remaining")
 
 
 def decide(proposed: Tensor, running: Tensor, remaining: Tensor, direction: Tensor, mask: Tensor | None,
-           period: float, dt: float) -> tuple[Tensor, Tensor, Tensor]:
+           period: float | Tensor, dt: float) -> tuple[Tensor, Tensor, Tensor]:
     """The option each sub-env executes this step, whether it is a decision, and the hold left after it.
 
     Args:
@@ -46,7 +46,8 @@ def decide(proposed: Tensor, running: Tensor, remaining: Tensor, direction: Tens
         remaining: ``(B,)`` float time left of the running option's hold [s]; 0 at a reset.
         direction: ``(B,)`` long the pilot's lane change now: +1 left, -1 right, 0 none.
         mask: ``(B, 12)`` bool options the shield allows, or None (all).
-        period: how long an option other than a lane change holds [s].
+        period: how long an option other than a lane change holds [s]: one float for all rows, or
+            a ``(B,)`` float tensor, one period per row (rows of several policies run together).
         dt: the simulator's time step [s].
 
     Returns:
@@ -61,10 +62,15 @@ def decide(proposed: Tensor, running: Tensor, remaining: Tensor, direction: Tens
     if mask is not None:
         held_allowed = mask.gather(-1, running.clamp(0, NUM_OPTIONS - 1)[..., None])[..., 0]
         decision = decision | ~held_allowed
-    if period <= dt * (1 + 1e-6):  # one step or less: decide at every step
-        decision = torch.ones_like(decision)
+    if isinstance(period, Tensor):  # one period per row
+        decision = decision | (period <= dt * (1 + 1e-6))
+        hold = period.to(remaining.dtype).expand_as(remaining)
+    else:
+        if period <= dt * (1 + 1e-6):  # one step or less: decide at every step
+            decision = torch.ones_like(decision)
+        hold = torch.full_like(remaining, period)
     option = torch.where(decision, proposed, running)
-    remaining = torch.where(decision, torch.full_like(remaining, period), remaining) - dt
+    remaining = torch.where(decision, hold, remaining) - dt
     return option, decision, remaining.clamp_min(0.0)
 
 
@@ -78,13 +84,15 @@ class DecisionRule(TensorDictModuleBase):
 
     Args:
         period: hold of an option other than a lane change [s]; one step or less: every step.
+            A ``(B,)`` tensor gives each sub-env its own (a float for all of them).
         dt: the simulator's time step [s].
         option_key: where the high-level policy writes its option.
     """
 
-    def __init__(self, period: float, dt: float, option_key: str = "option"):
+    def __init__(self, period: float | Tensor, dt: float, option_key: str = "option"):
         super().__init__()
-        self.period, self.dt, self.option_key = float(period), float(dt), option_key
+        self.period = period if isinstance(period, Tensor) else float(period)
+        self.dt, self.option_key = float(dt), option_key
         self.in_keys = [option_key, ("pilot", "direction"), "action_mask", *(("option_hold", k) for k in HOLD_STATE)]
         self.out_keys = [option_key, "decision", *(("next", "option_hold", k) for k in HOLD_STATE)]
 
@@ -98,8 +106,11 @@ class DecisionRule(TensorDictModuleBase):
         direction = tensordict.get(("pilot", "direction"), zeros).reshape(-1)
         mask = tensordict.get("action_mask", None)
         mask = None if mask is None else mask.reshape(-1, NUM_OPTIONS)
+        period = self.period
+        if isinstance(period, Tensor):
+            period = period.to(proposed.device).reshape(-1).expand(proposed.shape)
         option, decision, left = decide(proposed, running, remaining.reshape(-1).float(), direction, mask,
-                                        self.period, self.dt)
+                                        period, self.dt)
         tensordict.set(self.option_key, option.reshape(shape))
         tensordict.set("decision", decision.reshape(shape))
         tensordict.set(("next", "option_hold", "option"), option.reshape(shape))

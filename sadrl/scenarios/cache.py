@@ -2,7 +2,9 @@
 
 ``SPLIT/.bank-<kinds>.pt`` holds the bank of the split's files of those kinds, keyed by the
 files' names, sizes and modification times and by the time step; :func:`load_set` reads it
-(``torch.load(weights_only=True)``) when it matches the files and rebuilds it otherwise.
+(``torch.load(weights_only=True)``) when it matches the files and rebuilds it otherwise. The
+cache also keeps the other vehicles' lane coordinates, which every env on the bank needs
+(:func:`~sadrl.envs.road.bank_lane_coordinates`), so that building an env skips tracking them.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from pathlib import Path
 import torch
 
 from sadrl.envs.bank import ScenarioBank
+from sadrl.envs.road import bank_lane_coordinates, remember_lane_coordinates
 from sadrl.io import atomic_write_bytes
 from sadrl.scenarios.builders import make_bank
 from sadrl.scenarios.commonroad_read import read_commonroad
@@ -45,12 +48,23 @@ def load_set(folder: str | os.PathLike, split: str = "train", kinds: list[str] |
         raise FileNotFoundError(f"{root}: no scenario files for {kinds}")
     cache = _cache_path(root, kinds)
     if cache.exists():
+        bank = None
         try:
             data = torch.load(cache, weights_only=True)
             if data.get("fingerprint") == _fingerprint(files) and data.get("dt") == dt:
-                return ScenarioBank(**data["fields"], batch_size=[len(files)]).validate()
+                bank = ScenarioBank(**data["fields"], batch_size=[len(files)]).validate()
+                coords = data.get("lane_coordinates")
+                known = coords is not None and remember_lane_coordinates(
+                    bank, int(coords["window"]), (coords["s"], coords["d"], coords["lane"]))
         except Exception:  # a corrupt or foreign cache is rebuilt, never trusted
-            pass
+            bank = None
+        if bank is not None:
+            if not known:  # a cache from before it kept the lane coordinates: add them
+                try:
+                    write_cache(root, kinds, bank, dt)
+                except OSError:
+                    pass
+            return bank
     bank = make_bank([scenario_from_commonroad(read_commonroad(f), dt=dt) for f in files]).validate()
     write_cache(root, kinds, bank, dt)
     return bank
@@ -72,8 +86,12 @@ def _cache_path(root: Path, kinds: list[str]) -> Path:
 
 
 def write_cache(root: Path, kinds: list[str], bank: ScenarioBank, dt: float) -> None:
-    """Save ``bank`` (read from the files of ``kinds`` under ``root``) as their cache, atomically."""
+    """Save ``bank`` (read from the files of ``kinds`` under ``root``) as their cache, atomically, with
+    the other vehicles' lane coordinates (:func:`~sadrl.envs.road.bank_lane_coordinates`)."""
     fields = {f.name: getattr(bank, f.name) for f in dataclasses.fields(ScenarioBank)}
+    window, (s, d, lane) = bank_lane_coordinates(bank)
+    coords = {"window": window, "s": s.cpu(), "d": d.cpu(), "lane": lane.to("cpu", torch.int16)}
     buf = io.BytesIO()
-    torch.save({"fingerprint": _fingerprint(_split_files(root, kinds)), "dt": dt, "fields": fields}, buf)
+    torch.save({"fingerprint": _fingerprint(_split_files(root, kinds)), "dt": dt, "fields": fields,
+                "lane_coordinates": coords}, buf)
     atomic_write_bytes(_cache_path(root, kinds), buf.getvalue())

@@ -1,0 +1,66 @@
+"""Evaluation of several policies in one batch: each gets what it gets alone; the report per kind."""
+
+import torch
+
+from sadrl.envs import road
+from sadrl.evaluate import evaluate, evaluate_policies
+from sadrl.evaluation_report import evaluate_sets
+from sadrl.modules.baselines import RandomOption, RuleBasedDriver, maintain_policy
+from sadrl.modules.hierarchy import make_env
+from sadrl.modules.networks import make_q_network
+from sadrl.scenarios.builders import random_traffic_bank
+
+
+def _greedy_q(bank):
+    torch.manual_seed(4)
+    policy = make_q_network(make_env(bank, batch_size=1)[0], hidden=(16,))
+    policy.decision_period = 0.5  # holds its options, unlike the rule-based driver
+    return policy
+
+
+def test_policies_together_get_what_each_gets_alone():
+    bank = random_traffic_bank(5, horizon=40, seed=3)
+    policies = [maintain_policy(), RuleBasedDriver(), _greedy_q(bank)]
+    heard = []
+    # 7 rows at a time: batches that mix policies, the last one padded.
+    together = evaluate_policies(policies, bank, batch_size=7, progress=heard.append)
+    assert sum(heard) == 15
+    for policy, result in zip(policies, together):
+        alone = evaluate(policy, bank)
+        for field in ("codes", "steps", "interventions", "at_fault"):
+            assert torch.equal(getattr(result, field), getattr(alone, field)), field
+    assert not torch.equal(together[0].steps, together[1].steps)  # the policies did drive differently
+
+
+def test_the_random_baseline_together_is_reproducible():
+    bank = random_traffic_bank(4, horizon=40, seed=5)
+    runs = [evaluate_policies([maintain_policy(), RandomOption(seed=0)], bank)[1] for _ in range(2)]
+    assert torch.equal(runs[0].codes, runs[1].codes) and torch.equal(runs[0].steps, runs[1].steps)
+
+
+def test_the_report_per_kind_is_what_a_bank_per_kind_gives():
+    bank = random_traffic_bank(6, horizon=40, seed=7)
+    kinds = ["A", "A", "B", "B", "B", "cutout"]
+    policies = ["maintain", "rule-based"]
+    one = evaluate_sets(policies, {"set": bank}, stream=None, kinds={"set": kinds})
+    parts = {"set/A": bank[0:2], "set/B": bank[2:5], "set/cutout": bank[5:6]}
+    apart = evaluate_sets(policies, parts, stream=None)
+    assert [r["set"] for r in one] == ["set/A", "set/B", "set/cutout"] * 2
+    assert one == apart
+
+
+def test_a_cached_split_brings_the_lane_coordinates_of_its_vehicles(tmp_path):
+    import sadrl.scenarios.building as ds
+    from sadrl.scenarios.cache import load_set
+
+    ds.build_synthetic_set(tmp_path / "set", {"A": (1, 2)}, seed=0, stream=None, workers=1)
+    load_set(tmp_path / "set", "test")
+    road._LANE_COORDS.clear()
+    bank = load_set(tmp_path / "set", "test")  # from the cache: no tracking needed
+    assert len(road._LANE_COORDS) == 1
+    (_, kept), = road._LANE_COORDS.values()
+    lanes = road.Road.from_lanes(bank.lane_xy, bank.lane_width, bank.lane_valid)
+    fresh = road.track_lane_coordinates(lanes, bank.ref_lane, bank.veh_x, bank.veh_y, bank.veh_valid,
+                                        road.tracking_window(lanes, bank))
+    for a, b in zip(kept, fresh):
+        assert a.dtype == b.dtype and torch.equal(a, b)
