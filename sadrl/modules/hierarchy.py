@@ -81,8 +81,8 @@ def hierarchical_policy(high_level: TensorDictModuleBase, pilot: Pilot,
 class PolicyMux(TensorDictModuleBase):
     """Several high-level policies at once: sub-env ``i`` executes the option of ``policies[rows[i]]``.
 
-    Every policy runs on the whole batch and the mux keeps, row by row, the option of the row's
-    policy. A deterministic policy's choice in a row depends on that row alone, so it is the
+    Every policy with a sub-env in the batch runs on the whole batch, and the mux keeps, row by
+    row, the option of the row's policy. A deterministic policy's choice in a row depends on that row alone, so it is the
     one it makes running alone; a stochastic one draws for the whole batch, so its draws differ.
 
     Args:
@@ -99,10 +99,13 @@ class PolicyMux(TensorDictModuleBase):
         self.out_keys = [option_key]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        options = []
-        for policy in self.policies:
-            policy(tensordict)
-            options.append(tensordict.get(self.option_key).reshape(-1))
-        rows = self.rows.to(options[0].device)
-        option = torch.stack(options).gather(0, rows[None])[0]
-        return tensordict.set(self.option_key, option.reshape(tensordict.get(self.option_key).shape))
+        rows = self.rows
+        used = torch.bincount(rows, minlength=len(self.policies)).tolist()
+        option = None
+        for i, policy in enumerate(self.policies):
+            if not used[i]:  # no sub-env of this batch runs it
+                continue
+            proposed = policy(tensordict).get(self.option_key)
+            rows = rows.to(proposed.device)
+            option = proposed if option is None else torch.where(rows.reshape(proposed.shape) == i, proposed, option)
+        return tensordict.set(self.option_key, option)
