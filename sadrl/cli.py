@@ -211,10 +211,9 @@ def _render_video(sc, args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     import torch
 
+    from sadrl.envs.config import HighwayConfig
     from sadrl.evaluation_report import evaluate_sets, markdown_table, write_report
     from sadrl.scenarios.building import ensure_default_set
     from sadrl.scenarios.cache import load_set, split_kinds
@@ -231,7 +230,8 @@ def _evaluate(args: argparse.Namespace) -> int:
         name = f"{path.name}/{args.split}"
         banks[name], kinds[name] = load_set(path, args.split), split_kinds(path, args.split)
     try:
-        rows = evaluate_sets(args.policies, banks, kinds=kinds, batch_size=args.batch)
+        rows = evaluate_sets(args.policies, banks, kinds=kinds, batch_size=args.batch,
+                             config=HighwayConfig(compile=args.compile))
     except RuntimeError as e:  # a checkpoint that does not fit its config (load_state_dict)
         raise UserError(f"evaluate: {e}") from e
     print(markdown_table(rows), end="")
@@ -321,8 +321,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--split", default="test", help="split to evaluate (default: test)")
     ev.add_argument("--out", default="results/evaluation", help="writes OUT.md and OUT.csv")
     ev.add_argument("--batch", type=_POSITIVE, default=4096, help="sub-envs run at once, rows of policies x scenarios")
-    ev.add_argument("--threads", type=_POSITIVE, default=1,
-                    help="torch threads (default 1: at these batch sizes more threads rarely pay)")
+    ev.add_argument("--threads", type=_POSITIVE, default=1, help="torch threads (default 1: more rarely pay here)")
+    ev.add_argument("--compile", action="store_true", help="compile the step (takes minutes; pays for large sets only)")
     ev.set_defaults(func=_evaluate)
     exp = sub.add_parser("experiment", help="run (or continue) one of the paper's experiments, configs/experiments/NAME.yaml")
     exp.add_argument("name", help="overfitting, generalisation, seeds, ablation_no_hierarchy, no_synthetic, or a .yaml")

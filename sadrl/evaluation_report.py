@@ -12,6 +12,7 @@ import yaml
 from tensordict.nn import TensorDictModuleBase
 
 from sadrl.envs.bank import ScenarioBank
+from sadrl.envs.config import HighwayConfig
 from sadrl.envs.metrics import REASONS
 from sadrl.evaluate import EvalResult, evaluate, evaluate_policies
 from sadrl.io import STDERR, atomic_write_text, progress_bar
@@ -85,7 +86,8 @@ def checkpoint_policy(path: str, bank: ScenarioBank) -> tuple[TensorDictModuleBa
 
 
 def evaluate_sets(policies: list[str], banks: dict[str, ScenarioBank], stream=STDERR,
-                  kinds: dict[str, list[str]] | None = None, batch_size: int = 4096) -> list[dict]:
+                  kinds: dict[str, list[str]] | None = None, batch_size: int = 4096,
+                  config: HighwayConfig | None = None) -> list[dict]:
     """One row per policy and set (per kind of scenario, where ``kinds`` gives them): scenarios, G in
     percent and the share of every reason.
 
@@ -93,6 +95,7 @@ def evaluate_sets(policies: list[str], banks: dict[str, ScenarioBank], stream=ST
     ``batch_size`` rows of policies x scenarios at once); a continuous-control checkpoint runs alone.
     ``kinds[name]``, where given, is the kind of each scenario of ``banks[name]`` in order (as
     :func:`~sadrl.scenarios.cache.split_kinds` lists them): its rows are named ``name/kind``.
+    ``config`` is the environment's (e.g. ``HighwayConfig(compile=True)``).
     A progress bar of the episodes run goes to ``stream`` (None: none; see :func:`sadrl.io.progress_bar`).
     """
     kinds = kinds or {}
@@ -105,11 +108,12 @@ def evaluate_sets(policies: list[str], banks: dict[str, ScenarioBank], stream=ST
             if options:
                 bar.set_postfix_str(f"{', '.join(options)} on {name}", refresh=False)
                 together = evaluate_policies([loaded[spec][0] for spec in options], bank, batch_size=batch_size,
-                                             progress=bar.update)
+                                             config=config, progress=bar.update)
                 results.update({(spec, name): r for spec, r in zip(options, together)})
             for spec in (spec for spec in policies if not loaded[spec][1]):
                 bar.set_postfix_str(f"{spec} on {name}", refresh=False)
-                results[spec, name] = evaluate(loaded[spec][0], bank, hierarchical=False, progress=bar.update)
+                results[spec, name] = evaluate(loaded[spec][0], bank, hierarchical=False, config=config,
+                                               progress=bar.update)
     rows = []
     for spec in policies:
         for name in banks:
