@@ -214,21 +214,13 @@ def _evaluate(args: argparse.Namespace) -> int:
     import torch
 
     from sadrl.envs.config import HighwayConfig
-    from sadrl.evaluation_report import evaluate_sets, markdown_table, write_report
-    from sadrl.scenarios.building import ensure_default_set
-    from sadrl.scenarios.cache import load_set, split_kinds
+    from sadrl.evaluation_report import evaluate_sets, load_splits, markdown_table, write_report
 
     for spec in args.policies:  # before the sets load (or the default set is built)
         if spec.endswith(".pt") and not Path(spec).is_file():
             raise UserError(f"{spec}: no such checkpoint")
     torch.set_num_threads(args.threads)
-    banks, kinds = {}, {}
-    for folder in args.sets:  # one bank per split, all kinds; the report splits it by kind
-        path = ensure_default_set() if folder == "default" else Path(folder)
-        if not (path / args.split).is_dir() or not any(p.is_dir() for p in (path / args.split).iterdir()):
-            raise UserError(f"{path}: no split {args.split!r} with scenarios")
-        name = f"{path.name}/{args.split}"
-        banks[name], kinds[name] = load_set(path, args.split), split_kinds(path, args.split)
+    banks, kinds = load_splits(args.sets, args.split)
     try:
         rows = evaluate_sets(args.policies, banks, kinds=kinds, batch_size=args.batch,
                              config=HighwayConfig(compile=args.compile))

@@ -17,7 +17,7 @@ from sadrl.envs.metrics import REASONS
 from sadrl.evaluate import EvalResult, evaluate, evaluate_policies
 from sadrl.io import STDERR, atomic_write_text, progress_bar
 
-__all__ = ["load_policy", "evaluate_sets", "markdown_table", "csv_text"]
+__all__ = ["load_policy", "load_splits", "evaluate_sets", "markdown_table", "csv_text"]
 
 BASELINES = ("maintain", "random", "random-per-step", "untrained", "rule-based")
 
@@ -83,6 +83,22 @@ def checkpoint_policy(path: str, bank: ScenarioBank) -> tuple[TensorDictModuleBa
     # It decides as it was trained to (checkpoints from before options held decided at every step).
     policy.decision_period = float(config.get("options", {}).get("decision_period", 0.0))
     return policy, True
+
+
+def load_splits(folders: list[str], split: str) -> tuple[dict[str, ScenarioBank], dict[str, list[str]]]:
+    """Each set folder's ``split`` as one bank (``"default"``: the embedded set), named ``SET/SPLIT``,
+    and the kind of each of its scenarios (for :func:`evaluate_sets`)."""
+    from sadrl.scenarios.building import ensure_default_set
+    from sadrl.scenarios.cache import load_set, split_kinds
+
+    banks, kinds = {}, {}
+    for folder in folders:
+        path = ensure_default_set() if folder == "default" else Path(folder)
+        if not (path / split).is_dir() or not any(p.is_dir() for p in (path / split).iterdir()):
+            raise FileNotFoundError(f"{path}: no split {split!r} with scenarios")
+        name = f"{path.name}/{split}"
+        banks[name], kinds[name] = load_set(path, split), split_kinds(path, split)
+    return banks, kinds
 
 
 def evaluate_sets(policies: list[str], banks: dict[str, ScenarioBank], stream=STDERR,
