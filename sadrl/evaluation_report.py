@@ -12,11 +12,12 @@ import yaml
 from tensordict.nn import TensorDictModuleBase
 
 from sadrl.envs.bank import ScenarioBank
+from sadrl.envs.config import HighwayConfig
 from sadrl.envs.metrics import REASONS
-from sadrl.evaluate import evaluate
+from sadrl.evaluate import EvalResult, evaluate, evaluate_policies
 from sadrl.io import STDERR, atomic_write_text, progress_bar
 
-__all__ = ["load_policy", "evaluate_sets", "markdown_table", "csv_text"]
+__all__ = ["load_policy", "load_splits", "evaluate_sets", "markdown_table", "csv_text"]
 
 BASELINES = ("maintain", "random", "random-per-step", "untrained", "rule-based")
 
@@ -95,23 +96,74 @@ def trained_settings(config: dict):
     return OptionConfig(**options), ShieldConfig(**(config.get("shield") or {}))
 
 
-def evaluate_sets(policies: list[str], banks: dict[str, ScenarioBank], stream=STDERR) -> list[dict]:
-    """One row per policy and set: scenarios, G in percent and the share of every reason.
+def load_splits(folders: list[str], split: str) -> tuple[dict[str, ScenarioBank], dict[str, list[str]]]:
+    """Each set folder's ``split`` as one bank (``"default"``: the embedded set), named ``SET/SPLIT``,
+    and the kind of each of its scenarios (for :func:`evaluate_sets`)."""
+    from sadrl.scenarios.building import ensure_default_set
+    from sadrl.scenarios.cache import load_set, split_kinds
 
+    banks, kinds = {}, {}
+    for folder in folders:
+        path = ensure_default_set() if folder == "default" else Path(folder)
+        if not (path / split).is_dir() or not any(p.is_dir() for p in (path / split).iterdir()):
+            raise FileNotFoundError(f"{path}: no split {split!r} with scenarios")
+        name = f"{path.name}/{split}"
+        banks[name], kinds[name] = load_set(path, split), split_kinds(path, split)
+    return banks, kinds
+
+
+def evaluate_sets(policies: list[str], banks: dict[str, ScenarioBank], stream=STDERR,
+                  kinds: dict[str, list[str]] | None = None, batch_size: int = 4096,
+                  config: HighwayConfig | None = None) -> list[dict]:
+    """One row per policy and set (per kind of scenario, where ``kinds`` gives them): scenarios, G in
+    percent and the share of every reason.
+
+    The option policies run together on each bank (:func:`~sadrl.evaluate.evaluate_policies`,
+    ``batch_size`` rows of policies x scenarios at once), those trained with other options or
+    another shield (a checkpoint's own, see :func:`load_policy`) in a batch of their own; a
+    continuous-control checkpoint runs alone.
+    ``kinds[name]``, where given, is the kind of each scenario of ``banks[name]`` in order (as
+    :func:`~sadrl.scenarios.cache.split_kinds` lists them): its rows are named ``name/kind``.
+    ``config`` is the environment's (e.g. ``HighwayConfig(compile=True)``).
     A progress bar of the episodes run goes to ``stream`` (None: none; see :func:`sadrl.io.progress_bar`).
     """
-    rows = []
+    kinds = kinds or {}
+    results: dict[tuple[str, str], EvalResult] = {}
     total = len(policies) * sum(bank.batch_size[0] for bank in banks.values())
     with progress_bar(total, "evaluating", stream, unit="episode") as bar:
-        for spec in policies:
-            for name, bank in banks.items():
+        for name, bank in banks.items():
+            loaded = {spec: load_policy(spec, bank) for spec in policies}
+            groups: dict[tuple, list[str]] = {}  # policies that run on the same options and shield run together
+            for spec in (spec for spec in policies if loaded[spec][1]):
+                policy = loaded[spec][0]
+                key = (getattr(policy, "option_config", None), getattr(policy, "shield_config", None))
+                groups.setdefault(key, []).append(spec)
+            for (option_config, shield_config), specs in groups.items():
+                bar.set_postfix_str(f"{', '.join(specs)} on {name}", refresh=False)
+                together = evaluate_policies([loaded[spec][0] for spec in specs], bank, batch_size=batch_size,
+                                             config=config, options=option_config, shield=shield_config,
+                                             progress=bar.update)
+                results.update({(spec, name): r for spec, r in zip(specs, together)})
+            for spec in (spec for spec in policies if not loaded[spec][1]):
                 bar.set_postfix_str(f"{spec} on {name}", refresh=False)
-                policy, hierarchical = load_policy(spec, bank)
-                result = evaluate(policy, bank, hierarchical=hierarchical, progress=bar.update)
-                rows.append({"policy": spec, "set": name, "scenarios": result.episodes,
-                             "G_percent": 100.0 * result.goal_rate, **{r: s for r, s in result.shares.items()},
-                             "collision_at_fault": result.at_fault_share})
+                results[spec, name] = evaluate(loaded[spec][0], bank, hierarchical=False, config=config,
+                                               progress=bar.update)
+    rows = []
+    for spec in policies:
+        for name in banks:
+            result = results[spec, name]
+            if name not in kinds:
+                rows.append(_row(spec, name, result))
+                continue
+            of = kinds[name]
+            for kind in dict.fromkeys(of):
+                rows.append(_row(spec, f"{name}/{kind}", result.subset(torch.tensor([k == kind for k in of]))))
     return rows
+
+
+def _row(spec: str, name: str, result: EvalResult) -> dict:
+    return {"policy": spec, "set": name, "scenarios": result.episodes, "G_percent": 100.0 * result.goal_rate,
+            **{r: s for r, s in result.shares.items()}, "collision_at_fault": result.at_fault_share}
 
 
 #: Columns of the Markdown table after G: every reason, the at-fault part of the collisions after them.
