@@ -202,7 +202,7 @@ def test_following_distance_rule_against_a_hand_computation(gap, expected):
     sc.tracks = [follow_lane(sc.lanes[0], 50.0 + 4.508 + gap, 30.0, sc.horizon + 1, sc.dt)]
     on, _ = make_env(bank(sc), shield=ShieldConfig(lead_decel=8.0))
     assert {o.split("/")[1] for o in allowed(on.reset())} == expected
-    off, _ = make_env(bank(sc))  # at constant speeds nobody meets: everything allowed
+    off, _ = make_env(bank(sc), shield=ShieldConfig(lead_decel=0.0))  # at constant speeds nobody meets
     assert {o.split("/")[1] for o in allowed(off.reset())} == {"accelerate", "maintain", "brake", "hard_brake"}
 
 

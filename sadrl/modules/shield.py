@@ -13,7 +13,11 @@ ego's body has left it, the target lane from when it enters; at low speed the pi
 slows down, see :func:`~sadrl.modules.pilot.lane_change_rate`, and the own lane is watched
 until the profile at the slowest speed of the prediction has left it); an option that
 collides is masked wherever another allowed option does not (where every option collides,
-those that collide latest stay allowed).
+those that collide latest stay allowed). Following distance (``lead_decel``, after RSS): an
+option is also unsafe where, once it has run for ``reaction_time``, braking as hard as the
+hardest option could not stop the ego ``min_gap`` behind the lead of the lane it drives in,
+should the lead brake at ``lead_decel``: the prediction above assumes constant speeds, and a lead
+that brakes, or cuts out to reveal a slower vehicle, needs that margin.
 
 Pure functions of the observation (read through :func:`~sadrl.envs.observation.decode_ego` and
 :func:`~sadrl.envs.observation.decode_neighbors`) compute the mask (:func:`option_mask`), with the
@@ -56,7 +60,8 @@ class ShieldConfig:
         lead_decel: if positive, the following-distance rule: an option is unsafe where,
             after it runs for ``reaction_time``, the ego braking as hard as the hardest
             longitudinal part could not stop ``min_gap`` behind the lead of the lane it drives
-            in, should the lead brake at this deceleration [m/s^2] (RSS's longitudinal rule). 0: off.
+            in, should the lead brake at this deceleration [m/s^2] (RSS's longitudinal rule; the
+            default, 8, is the hard-brake option's). 0: off.
         reaction_time: the time an option runs before the ego could brake [s].
     """
 
@@ -65,7 +70,7 @@ class ShieldConfig:
     min_lane_change_speed: float = 8.0
     horizon: float = 3.0
     enabled: bool = True
-    lead_decel: float = 0.0
+    lead_decel: float = 8.0
     reaction_time: float = 0.1
 
     def __post_init__(self):
