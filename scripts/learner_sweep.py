@@ -54,7 +54,7 @@ SETTINGS = {
                                    "collector.frames_per_batch=2048", "loss.entropy_coeff=0.001"],
     "defaults": [],
     "defaults, 3x10^6 frames": ["collector.total_frames=3e6"],
-    "defaults, shield: lead brakes at 8 m/s^2": ["shield.lead_decel=8"],
+    "defaults, shield without the following-distance rule": ["shield.lead_decel=0"],
 }
 BASELINES = ("maintain", "random", "random-per-step", "untrained", "rule-based")
 

@@ -119,11 +119,13 @@ def a2c_bench_table() -> str:
     return "\n".join(lines)
 
 
-def learner_table(name: str = "sweep", also: tuple[str, str] | None = None) -> str:
+def learner_table(name: str = "sweep", also: tuple[str, str] | None = None, drop: tuple[str, ...] = (),
+                  note: str = "") -> str:
     """G per test type: each A2C setting's mean and min-max over seeds, the baselines beside them.
 
     ``also``: ``(file, setting)``, that setting's runs from another results file first (with its label
-    and ", trained on the default set" appended).
+    and ", trained on the default set" appended). ``drop``: test types left out; ``note``: appended
+    to the caption.
     """
     f = ROOT / "results" / "learner" / f"{name}.json"
     if not f.exists():
@@ -133,7 +135,7 @@ def learner_table(name: str = "sweep", also: tuple[str, str] | None = None) -> s
         other = json.loads((ROOT / "results" / "learner" / f"{also[0]}.json").read_text())
         data["runs"] = [{**r, "setting": f"{r['setting']}, trained on the default set"}
                         for r in other["runs"] if r["setting"] == also[1]] + data["runs"]
-    kinds = list(next(iter(data["baselines"].values())))
+    kinds = [k for k in next(iter(data["baselines"].values())) if k not in drop]
     episodes = {k: v["episodes"] for k, v in next(iter(data["baselines"].values())).items()}
     lines = ["| policy | seeds | " + " | ".join(f"{k} ({episodes[k]})" for k in kinds)
              + " | collisions, all types | optimiser steps | wall [s] |",
@@ -164,11 +166,19 @@ def learner_table(name: str = "sweep", also: tuple[str, str] | None = None) -> s
                  f"default set (30 scenarios per type and 30 naturalistic) unless the label names another; wall "
                  f"clock per run from start to exit, evaluation excluded (other jobs shared the machine during the "
                  f"sweep: the wall times are not benchmark figures). Measured on {m['cpu']}, {m['cores']} cores, torch "
-                 f"{m['torch']}; command `python scripts/learner_sweep.py`.")
+                 f"{m['torch']}; command `python scripts/learner_sweep.py`." + note)
     return "\n".join(lines)
 
 
-TABLES = {"learner": learner_table, "learner-scenarios": lambda: learner_table("scenarios", ("sweep", "1 s, 256x8")), "real-road": real_road_table, "bench-a2c": a2c_bench_table, "bench-env": lambda: bench_table("env"), "default-set": default_set_table,
+BEFORE_RETIMING = (" Measured before the real-road egos were read at their recordings' true time step: their column"
+                   " is left out (see the table of the following-distance rule for real-road egos); the shield"
+                   " had no following-distance rule then.")
+
+
+TABLES = {"learner": lambda: learner_table(drop=("real",), note=BEFORE_RETIMING),
+          "learner-scenarios": lambda: learner_table("scenarios", ("sweep", "1 s, 256x8"), drop=("real",),
+                                                     note=BEFORE_RETIMING),
+          "learner-shield": lambda: learner_table("shield"), "real-road": real_road_table, "bench-a2c": a2c_bench_table, "bench-env": lambda: bench_table("env"), "default-set": default_set_table,
           "bench-stack": lambda: bench_table("stack"), "baselines": baselines_table}
 
 
