@@ -163,6 +163,16 @@ def test_wandb_runs_offline_without_a_login(tmp_path, monkeypatch, capsys):
     assert table["data"][-1][2] == scalars["test/share/goal_reached"] == last["test/share/goal_reached"]
 
 
+def test_the_tests_during_training_leave_training_as_it_was(tmp_path):
+    """Tests every 320 frames or only at the end: the same weights (the sampled test draws from a copy)."""
+    weights = {}
+    for every in ("320", "640"):
+        train(config(tmp_path / every, "collector.total_frames=640", "logger.backend=none", "logger.video=false",
+                     f"eval.interval_frames={every}", f"checkpoint.path={tmp_path}/{every}.pt"))
+        weights[every] = load_checkpoint(tmp_path / f"{every}.pt")["actor"]
+    assert all(torch.equal(weights["320"][k], weights["640"][k]) for k in weights["320"])
+
+
 def test_the_episode_video_and_the_table_per_type_leave_training_as_it_was(tmp_path):
     import csv
 
@@ -331,17 +341,20 @@ def test_missing_or_corrupt_checkpoints_give_clear_errors(tmp_path):
 
 @pytest.mark.slow
 def test_a2c_learns_a_type_a_scenario_that_maintain_fails(tmp_path):
-    """One type A scenario: maintain collides, random options drawn at every step reach its goal in
-    12 of 20 seeds and drawn at each decision in 16 of 20 (when this was written); A2C's greedy
-    policy reaches it, deterministically, after 320,000 frames."""
+    """One type A scenario: maintain does not reach its goal (it collides without the shield; with
+    it, it is braked to a stop), random options drawn at every step reach it in 12 of 20 seeds and
+    drawn at each decision in 16 of 20 (when this was written); A2C's greedy policy reaches it,
+    deterministically, after 320,000 frames."""
     from sadrl.evaluate import evaluate
     from sadrl.modules.baselines import maintain_policy
+    from sadrl.modules.shield import ShieldConfig
     from sadrl.scenarios.building import build_synthetic_set
     from sadrl.scenarios.cache import load_set
 
     build_synthetic_set(tmp_path / "one", {"A": (1, 1)}, seed=0, stream=None)
     bank = load_set(tmp_path / "one", "train")
-    assert evaluate(maintain_policy(), bank).counts["collision"] == 1
+    assert evaluate(maintain_policy(), bank).counts["goal_reached"] == 0
+    assert evaluate(maintain_policy(), bank, shield=ShieldConfig(enabled=False)).counts["collision"] == 1
     last = train(config(tmp_path, f"scenarios.source={tmp_path / 'one'}", "scenarios.test_split=train",
                         "logger.backend=none", "env.batch_size=128", "collector.frames_per_batch=2048",
                         "collector.total_frames=320000", "eval.interval_frames=1000000",

@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 from typing import TYPE_CHECKING
 
+import torch
+
 from sadrl.envs.bank import ScenarioBank
 from sadrl.trainers.config import TrainerConfig
 
@@ -28,14 +30,30 @@ def test_due(before: int, after: int, cfg: TrainerConfig) -> bool:
 def test_figures(policy, bank: ScenarioBank, cfg: TrainerConfig, hierarchical: bool = True) -> tuple[dict, EvalResult]:
     """The test split's figures for the high-level ``policy`` with the run's env, options and shield:
     greedy under ``test/`` (``test/share/goal_reached`` is G) and with the policy sampling under
-    ``test/sampled/``; and the greedy evaluation's result (per scenario)."""
-    from sadrl.evaluate import evaluate
+    ``test/sampled/``; and the greedy evaluation's result (per scenario).
 
-    out, results = {}, []
-    for prefix, deterministic in (("test/", True), ("test/sampled/", False)):
-        result = evaluate(policy, bank, batch_size=cfg.env.batch_size, device=cfg.device,
-                          config=dataclasses.replace(cfg.env, compile=False), options=cfg.options,
-                          shield=cfg.shield, hierarchical=hierarchical, deterministic=deterministic)
+    With the hierarchy both run in one batch (:func:`~sadrl.evaluate.evaluate_policies`: the
+    greedy rows and the sampling rows side by side, ``2 x`` the split's scenarios). The sampling
+    draws from a copy of torch's random state, so that a test leaves the training's random stream
+    as it was: a run trains the same whatever its tests (their interval, the split, how they run).
+    """
+    settings = dict(device=cfg.device, config=dataclasses.replace(cfg.env, compile=False), options=cfg.options,
+                    shield=cfg.shield)
+    device = torch.device(cfg.device)
+    with torch.random.fork_rng(devices=[device] if device.type == "cuda" else []):
+        results = _results(policy, bank, cfg, hierarchical, settings)
+    out = {}
+    for prefix, result in zip(("test/", "test/sampled/"), results):
         out.update({f"{prefix}{k}": v for k, v in result.summary().items()})
-        results.append(result)
     return out, results[0]
+
+
+def _results(policy, bank: ScenarioBank, cfg: TrainerConfig, hierarchical: bool, settings: dict) -> list[EvalResult]:
+    from sadrl.evaluate import evaluate, evaluate_policies
+    from sadrl.modules.baselines import Sampled
+
+    if hierarchical:
+        return evaluate_policies([policy, Sampled(policy)], bank, batch_size=max(cfg.env.batch_size, 2 * len(bank)),
+                                 **settings)
+    return [evaluate(policy, bank, batch_size=cfg.env.batch_size, hierarchical=False, deterministic=d, **settings)
+            for d in (True, False)]
