@@ -1,6 +1,6 @@
 """``sadrl evaluate`` end to end, and the env-steps/s of its stepping loop.
 
-    python scripts/bench_evaluate.py [--repeats 3] [--rows 4096] [--tree /work/main]
+    python scripts/bench_evaluate.py [--repeats 3] [--rows 4096] [--tree ../other-checkout]
                                      [--json results/bench/evaluate-cpu.json]
 
 The command ``sadrl evaluate maintain random rule-based --sets default`` (the embedded default

@@ -1,4 +1,4 @@
-"""Regenerate the figure tables of README.md from the JSON files under results/.
+"""Regenerate the figure tables of README.md and docs/PERFORMANCE.md from the JSON files under results/.
 
     python scripts/readme_tables.py
 
@@ -40,7 +40,64 @@ def bench_table(what: str) -> str:
                 + (f"{row['policy']} | " if policy else "")
                 + f"{row['B']:,} | {row['env_steps_per_s']:,.0f} | {row['ms_per_step']:.3f} |")
     lines.append("")
-    lines.append("Measured on: " + "; ".join(machines) + ". Commands: " + "; ".join(f"`{c}`" for c in sorted(cmds)) + ".")
+    lines.append("Measured on: " + "; ".join(machines) + ". Commands: " + "; ".join(f"`{c}`" for c in sorted(cmds))
+                 + ". A file named with a commit holds that commit's code, measured in the same session.")
+    return "\n".join(lines)
+
+
+def evaluate_table() -> str:
+    """``scripts/bench_evaluate.py``'s figures: every ``results/bench/evaluate-*.json``."""
+    files = sorted((ROOT / "results" / "bench").glob("evaluate-*.json"))
+    if not files:
+        return "_No results yet: run `python scripts/bench_evaluate.py --json results/bench/evaluate-cpu.json`._"
+    lines = ["| file | command, start to exit | stepping, 120 rows | stepping, about 4,096 rows | load before / after |",
+             "|---|---:|---:|---:|---|"]
+    machines = {}
+    for f in files:
+        data = json.loads(f.read_text())
+        m, c = data["machine"], data["command"]
+        machines[f"{m['cpu']}, {m['cores']} cores, torch {m['torch']}"] = True
+        steps = {r["rows"] <= 256: r for r in data.get("stepping", [])}
+        cell = lambda r: f"{r['env_steps_per_s']:,.0f} env-steps/s" if r else "–"  # noqa: E731
+        lines.append(f"| `{f.name}` | {c['wall_s']:.1f} s (median of {c['repeats']}) | {cell(steps.get(True))} | "
+                     f"{cell(steps.get(False))} | {m['load_average_before'][0]:.2f} / {m['load_average_after'][0]:.2f} |")
+    lines.append("")
+    lines.append(f"Measured on: {'; '.join(machines)}. The command: `{c['command']}`; a file named with a commit "
+                 "holds that commit's code, timed in the same session (`--tree`).")
+    return "\n".join(lines)
+
+
+def _profile() -> dict | None:
+    f = ROOT / "results" / "bench" / "profile-cpu.json"
+    return json.loads(f.read_text()) if f.exists() else None
+
+
+def profile_stack_table() -> str:
+    data = _profile()
+    if data is None:
+        return "_No profile yet: run `python scripts/profile_stack.py --json results/bench/profile-cpu.json`._"
+    st, m = data["stack"], data["machine"]
+    lines = ["| part | ms per step | share |", "|---|---:|---:|"]
+    lines += [f"| {r['part']} | {r['ms_per_step']:.2f} | {100 * r['share']:.0f} % |" for r in st["parts"]]
+    lines.append(f"| the step, in all | {st['ms_per_step']:.2f} | {st['env_steps_per_s']:,.0f} env-steps/s |")
+    lines.append("")
+    lines.append(f"B = {st['B']:,}, {st['steps']} steps, compiled: {'yes' if st['compiled'] else 'no'}; {m['cpu']}, "
+                 f"{m['cores']} cores, {m['threads']} threads, torch {m['torch']}, load {m['load_before'][0]:.2f} before; "
+                 f"`{m['command']}`.")
+    return "\n".join(lines)
+
+
+def profile_a2c_table() -> str:
+    data = _profile()
+    if data is None or "a2c" not in data:
+        return "_No profile yet: run `python scripts/profile_stack.py --json results/bench/profile-cpu.json`._"
+    a = data["a2c"]
+    lines = ["| phase | seconds | share of the run |", "|---|---:|---:|"]
+    lines += [f"| {r['phase']} | {r['seconds']:.2f} | {100 * r['seconds'] / a['wall_s_in_process']:.0f} % |"
+              for r in a["phases"]]
+    lines.append(f"| the run, in all (imports excluded) | {a['wall_s_in_process']:.2f} | |")
+    lines.append("")
+    lines.append(f"{a['frames']:,} frames; same machine and command as above.")
     return "\n".join(lines)
 
 
@@ -102,20 +159,26 @@ def real_road_table() -> str:
 
 
 def a2c_bench_table() -> str:
-    f = ROOT / "results" / "bench" / "a2c-cpu.json"
-    if not f.exists():
+    """``scripts/bench_a2c.py``'s rows: ``results/bench/a2c-cpu.json``, then those of ``a2c-cpu-<commit>.json``."""
+    files = sorted((ROOT / "results" / "bench").glob("a2c-cpu*.json"), key=lambda f: (f.stem != "a2c-cpu", f.name))
+    if not files:
         return "_No results yet: run `python scripts/bench_a2c.py --json results/bench/a2c-cpu.json`._"
-    data = json.loads(f.read_text())
-    m = data["machine"]
-    lines = ["| stack | envs | frames run | frames/s, steady | wall clock, start to exit |", "|---|---:|---:|---:|---:|"]
-    for row in data["rows"]:
-        wall = f"{row['wall_s']:,.0f} s" if "wall_s" in row else ""
-        lines.append(f"| {row['stack']} | {row['envs']:,} | {row['frames']:,} | {row['frames_per_s']:,.0f} | {wall} |")
+    lines = ["| stack | code | envs | frames run | frames/s, steady | wall clock, start to exit |",
+             "|---|---|---:|---:|---:|---:|"]
+    for f in files:
+        data = json.loads(f.read_text())
+        m = data["machine"]
+        code = "this commit" if f.stem == "a2c-cpu" else f"`{f.stem.removeprefix('a2c-cpu-')}`"
+        for row in data["rows"]:
+            wall = f"{row['wall_s']:,.0f} s" if "wall_s" in row else ""
+            lines.append(f"| {row['stack']} | {code} | {row['envs']:,} | {row['frames']:,} | {row['frames_per_s']:,.0f} "
+                         f"| {wall} |")
     lines.append("")
     lines.append(f"Measured on: {m['cpu']}, {m['cores']} cores, {m['threads']} threads, torch {m['torch']}. "
-                 f"Command: `{m['command']}`. sadrl's steady rate is over its last 10 updates; its wall clock is the "
-                 "whole `python -m sadrl.trainers.a2c` command (imports, set loading, compilation, evaluation "
-                 "at the end).")
+                 "Command: `python scripts/bench_a2c.py --json results/bench/a2c-cpu.json` (a commit's code: the "
+                 "same script in a checkout of it, the same session). sadrl's steady rate is over its last 10 "
+                 "updates; its wall clock is the whole `python -m sadrl.trainers.a2c` command (imports, set "
+                 "loading, compilation, the test evaluations).")
     return "\n".join(lines)
 
 
@@ -179,19 +242,27 @@ TABLES = {"learner": lambda: learner_table(drop=("real",), note=BEFORE_RETIMING)
           "learner-scenarios": lambda: learner_table("scenarios", ("sweep", "1 s, 256x8"), drop=("real",),
                                                      note=BEFORE_RETIMING),
           "learner-shield": lambda: learner_table("shield"), "real-road": real_road_table, "bench-a2c": a2c_bench_table, "bench-env": lambda: bench_table("env"), "default-set": default_set_table,
-          "bench-stack": lambda: bench_table("stack"), "baselines": baselines_table}
+          "bench-stack": lambda: bench_table("stack"), "baselines": baselines_table, "bench-evaluate": evaluate_table}
+
+
+#: Tables of docs/PERFORMANCE.md.
+PERFORMANCE_TABLES = {"profile-stack": profile_stack_table, "profile-a2c": profile_a2c_table}
+
+
+def regenerate(path: Path, tables: dict) -> None:
+    text = path.read_text()
+    for name, make in tables.items():
+        pattern = re.compile(rf"(<!-- {name}:start -->).*?(<!-- {name}:end -->)", re.S)
+        if not pattern.search(text):
+            raise SystemExit(f"{path.name}: markers <!-- {name}:start --> / <!-- {name}:end --> not found")
+        text = pattern.sub(lambda m: m.group(1) + "\n" + make() + "\n" + m.group(2), text)
+    atomic_write_text(path, text)
+    print(f"{path.relative_to(ROOT)} tables regenerated:", ", ".join(tables))
 
 
 def main() -> int:
-    readme = ROOT / "README.md"
-    text = readme.read_text()
-    for name, make in TABLES.items():
-        pattern = re.compile(rf"(<!-- {name}:start -->).*?(<!-- {name}:end -->)", re.S)
-        if not pattern.search(text):
-            raise SystemExit(f"README.md: markers <!-- {name}:start --> / <!-- {name}:end --> not found")
-        text = pattern.sub(lambda m: m.group(1) + "\n" + make() + "\n" + m.group(2), text)
-    atomic_write_text(readme, text)
-    print("README.md tables regenerated:", ", ".join(TABLES))
+    regenerate(ROOT / "README.md", TABLES)
+    regenerate(ROOT / "docs" / "PERFORMANCE.md", PERFORMANCE_TABLES)
     return 0
 
 

@@ -39,6 +39,7 @@ from torchrl.envs import Transform
 from sadrl.envs import observation as ob
 from sadrl.envs.dynamics import VEHICLE_TYPE_2
 from sadrl.envs.metrics import first_contact_batch_last, time_to_collision
+from sadrl.modules.following import following_times
 from sadrl.modules.options import CHANGE_LEFT, CHANGE_RIGHT, KEEP_LANE, LONGITUDINAL, NUM_OPTIONS, OptionConfig
 from sadrl.modules.pilot import PILOT_STATE, Pilot, abort_lane_change, lane_change_rate, smooth_step
 
@@ -222,7 +223,7 @@ def _option_mask_core(ego: Tensor, neighbors: Tensor, direction: Tensor, target:
     rows = [torch.where(active, running, t_lat) for t_lat in idle_times]  # 3 x (4, B)
     collision_time = torch.cat(rows, dim=0)  # (12, B), option order
     if cfg.lead_decel > 0:
-        collision_time = torch.minimum(collision_time, _following_time(v, gap, rel, present, accel, cfg, direction,
+        collision_time = torch.minimum(collision_time, following_times(v, gap, rel, present, accel, cfg, direction,
                                                                              active & ~crossed, -min(options.accelerations)))
     lat_mask = torch.cat([ok.expand(n_lon, -1) for ok in lat_ok], dim=0)
     masked = torch.where(lat_mask, collision_time, -torch.inf)
@@ -231,32 +232,6 @@ def _option_mask_core(ego: Tensor, neighbors: Tensor, direction: Tensor, target:
         best = torch.maximum(best, masked[k])
     mask = lat_mask & (collision_time >= best)
     return mask.to(dt_).t(), collision_time.t(), abort.to(dt_)
-
-
-def _following_time(v: Tensor, gap: Tensor, rel: Tensor, present: Tensor, accel: Tensor, cfg: ShieldConfig,
-                    direction: Tensor, before_crossing: Tensor, brake: float) -> Tensor:
-    """``(12, B)``: ``horizon * gap / needed`` where an option leaves less than the RSS distance to a lead, else inf.
-
-    The lead watched: keep lane (and a running change), the own lane's; a new change, the target
-    lane's lead; a running change the target lane's lead until the ego has crossed into it.
-    """
-    rho = cfg.reaction_time
-    a = accel[:, None]  # (4, 1)
-    v_r = (v + a * rho).clamp_min(0.0)  # (4, B) after the reaction time
-    travelled = torch.where(v_r > 0, v * rho + 0.5 * a * rho * rho, v * v / (2 * (-a).clamp_min(1e-6)))
-    ego_stop = travelled + v_r * v_r / (2 * brake)
-    rows = []
-    for slot in ("lead", "left_lead", "right_lead"):
-        k = ob.SLOT_INDEX[slot]
-        v_lead = (v + rel[k]).clamp_min(0.0)
-        needed = (ego_stop - v_lead * v_lead / (2 * cfg.lead_decel)).clamp_min(0.0) + cfg.min_gap
-        t = torch.where(present[k] & (gap[k] < needed), cfg.horizon * gap[k] / needed, torch.inf)
-        rows.append(t)
-    own, left, right = rows
-    running = torch.where(before_crossing, torch.where(direction > 0, left, right), own)
-    active = direction != 0
-    own = torch.where(active, running, own)
-    return torch.cat((own, torch.where(active, running, left), torch.where(active, running, right)), dim=0)
 
 
 def safest_allowed(option: Tensor, mask: Tensor) -> Tensor:
