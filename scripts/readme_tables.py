@@ -41,7 +41,7 @@ def bench_table(what: str) -> str:
                 + f"{row['B']:,} | {row['env_steps_per_s']:,.0f} | {row['ms_per_step']:.3f} |")
     lines.append("")
     lines.append("Measured on: " + "; ".join(machines) + ". Commands: " + "; ".join(f"`{c}`" for c in sorted(cmds))
-                 + ". A file named with a commit holds that commit's code, measured in the same session.")
+                 + ". A file named with a commit holds that commit's code, measured the same day on the same machine.")
     return "\n".join(lines)
 
 
@@ -63,7 +63,7 @@ def evaluate_table() -> str:
                      f"{cell(steps.get(False))} | {m['load_average_before'][0]:.2f} / {m['load_average_after'][0]:.2f} |")
     lines.append("")
     lines.append(f"Measured on: {'; '.join(machines)}. The command: `{c['command']}`; a file named with a commit "
-                 "holds that commit's code, timed in the same session (`--tree`).")
+                 "holds that commit's code, timed the same day on the same machine (`--tree`).")
     return "\n".join(lines)
 
 
@@ -176,7 +176,7 @@ def a2c_bench_table() -> str:
     lines.append("")
     lines.append(f"Measured on: {m['cpu']}, {m['cores']} cores, {m['threads']} threads, torch {m['torch']}. "
                  "Command: `python scripts/bench_a2c.py --json results/bench/a2c-cpu.json` (a commit's code: the "
-                 "same script in a checkout of it, the same session). sadrl's steady rate is over its last 10 "
+                 "same script in a checkout of it, the same day). sadrl's steady rate is over its last 10 "
                  "updates; its wall clock is the whole `python -m sadrl.trainers.a2c` command (imports, set "
                  "loading, compilation, the test evaluations).")
     return "\n".join(lines)
