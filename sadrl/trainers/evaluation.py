@@ -13,7 +13,7 @@ from sadrl.trainers.config import TrainerConfig
 if TYPE_CHECKING:
     from sadrl.evaluate import EvalResult
 
-__all__ = ["crossed", "test_due", "test_figures"]
+__all__ = ["crossed", "test_due", "test_figures", "test_settings", "random_state_kept"]
 
 
 def crossed(before: int, after: int, every: int) -> bool:
@@ -27,6 +27,18 @@ def test_due(before: int, after: int, cfg: TrainerConfig) -> bool:
     return crossed(before, after, cfg.eval.interval_frames) or after >= cfg.collector.total_frames
 
 
+def test_settings(cfg: TrainerConfig) -> dict:
+    """The run's device, env (not compiled: tests are short), options and shield, as the evaluations take them."""
+    return dict(device=cfg.device, config=dataclasses.replace(cfg.env, compile=False), options=cfg.options,
+                shield=cfg.shield)
+
+
+def random_state_kept(cfg: TrainerConfig):
+    """A context in which torch's random state (CPU, and the run's CUDA device) is a copy, restored after it."""
+    device = torch.device(cfg.device)
+    return torch.random.fork_rng(devices=[device] if device.type == "cuda" else [])
+
+
 def test_figures(policy, bank: ScenarioBank, cfg: TrainerConfig, hierarchical: bool = True) -> tuple[dict, EvalResult]:
     """The test split's figures for the high-level ``policy`` with the run's env, options and shield:
     greedy under ``test/`` (``test/share/goal_reached`` is G) and with the policy sampling under
@@ -37,11 +49,8 @@ def test_figures(policy, bank: ScenarioBank, cfg: TrainerConfig, hierarchical: b
     draws from a copy of torch's random state, so that a test leaves the training's random stream
     as it was: a run trains the same whatever its tests (their interval, the split, how they run).
     """
-    settings = dict(device=cfg.device, config=dataclasses.replace(cfg.env, compile=False), options=cfg.options,
-                    shield=cfg.shield)
-    device = torch.device(cfg.device)
-    with torch.random.fork_rng(devices=[device] if device.type == "cuda" else []):
-        results = _results(policy, bank, cfg, hierarchical, settings)
+    with random_state_kept(cfg):
+        results = _results(policy, bank, cfg, hierarchical, test_settings(cfg))
     out = {}
     for prefix, result in zip(("test/", "test/sampled/"), results):
         out.update({f"{prefix}{k}": v for k, v in result.summary().items()})

@@ -10,7 +10,6 @@ share of every other ending and of the collisions the ego caused). With CSV the 
 from __future__ import annotations
 
 import csv
-import dataclasses
 import tempfile
 from pathlib import Path
 
@@ -21,6 +20,7 @@ from sadrl.envs.bank import ScenarioBank
 from sadrl.envs.metrics import REASONS
 from sadrl.evaluate import EvalResult
 from sadrl.trainers.config import LoggerBackend, TrainerConfig
+from sadrl.trainers.evaluation import random_state_kept, test_settings
 
 __all__ = ["EVERY", "by_type", "episode_frames", "log_test_media"]
 
@@ -50,9 +50,8 @@ def episode_frames(policy, bank: ScenarioBank, cfg: TrainerConfig) -> list[np.nd
     k = cfg.logger.video_scenario
     if k >= bank.batch_size[0]:
         raise ValueError(f"config: logger.video_scenario={k}, but the test split has {bank.batch_size[0]} scenarios")
-    with torch.random.fork_rng(devices=[torch.device(cfg.device)] if torch.device(cfg.device).type == "cuda" else []):
-        episodes, _ = record_episodes(policy, bank, [k], config=dataclasses.replace(cfg.env, compile=False),
-                                      options=cfg.options, shield=cfg.shield, device=cfg.device, every=EVERY)
+    with random_state_kept(cfg):
+        episodes, _ = record_episodes(policy, bank, [k], every=EVERY, **test_settings(cfg))
     return episodes[0]
 
 
