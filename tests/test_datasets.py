@@ -275,13 +275,17 @@ def test_a_lane_change_only_scenario_needs_6_5_s_before_the_maintain_collision(m
     # after `crash` steps of 0.1 s; `in_lane`: braking in the lane solves it too.
     from types import SimpleNamespace
 
+    from sadrl.scenarios.search import PLANS
+
     from .scenarios import free_road_goal
 
     cases = {101: dict(crash=64, in_lane=False, solvable=True),   # 6.4 s, only a lane change: dropped
              102: dict(crash=66, in_lane=False, solvable=True),   # 6.6 s: kept
              103: dict(crash=30, in_lane=True, solvable=True),    # braking solves it: kept however soon
-             104: dict(crash=64, in_lane=False, solvable=False)}  # nothing solves it: dropped
+             104: dict(crash=70, in_lane=False, solvable=False)}  # nothing solves it: dropped
     drafts = iter([free_road_goal(horizon=h) for _ in range(10) for h in cases])
+    in_lane = torch.tensor([p.lane == 0 for p in PLANS])
+    lane_changes_tried = []
 
     def feasible_drafts(draw, count, stats, check_start=True):
         batch = [draw() for _ in range(count)]
@@ -292,7 +296,8 @@ def test_a_lane_change_only_scenario_needs_6_5_s_before_the_maintain_collision(m
         return (torch.full((len(batch),), int(Termination.COLLISION)),
                 torch.tensor([cases[sc.horizon]["crash"] for sc in batch]))
 
-    def search(batch):
+    def search(batch, allowed):
+        lane_changes_tried.extend((sc.horizon, bool(a[~in_lane].any())) for sc, a in zip(batch, allowed))
         return SimpleNamespace(solvable=torch.tensor([cases[sc.horizon]["solvable"] for sc in batch]),
                                solvable_in_lane=torch.tensor([cases[sc.horizon]["in_lane"] for sc in batch]))
 
@@ -300,11 +305,14 @@ def test_a_lane_change_only_scenario_needs_6_5_s_before_the_maintain_collision(m
     monkeypatch.setattr(selection, "feasible_drafts", feasible_drafts)
     monkeypatch.setattr(selection, "maintain_outcomes", outcomes)
     monkeypatch.setattr(selection, "search", search)
+    monkeypatch.setattr(selection, "_drafts_wanted", lambda kind, missing, passed, stats: 10 if missing == 3 else 8)
     assert selection.MIN_REACTION == 6.5
     # One batch of 10 drafts (cases in turn): 3 accepted, the others counted by reason.
     accepted, stats = selection.select_scenarios("A", 3, torch.Generator(), None, exclude_easy=True)
     assert [sc.horizon for sc in accepted] == [102, 103, 102]
     assert stats["too_little_time"] == 3 and stats["unsolvable"] == 2 and stats["generated"] == 10
+    # Lane changes are searched only where they could count: not where maintain collides within 6.5 s.
+    assert dict(lane_changes_tried) == {101: False, 102: True, 103: False, 104: True}
     # The next 8 drafts, with a longer reaction time: 6.6 s is too little now.
     accepted, stats = selection.select_scenarios("A", 2, torch.Generator(), None, exclude_easy=True, min_reaction=6.7)
     assert [sc.horizon for sc in accepted] == [103, 103] and stats["too_little_time"] == 4

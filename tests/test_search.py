@@ -2,6 +2,8 @@
 
 import math
 
+import torch
+
 from sadrl.modules.options import LONGITUDINAL
 from sadrl.scenarios.builders import arc_road, follow_lane, make_bank
 from sadrl.scenarios.search import PLANS, STARTS, Plan, search
@@ -47,3 +49,13 @@ def test_plans_cover_both_sides_all_starts_and_longitudinal_parts():
     assert len(PLANS) == len(LONGITUDINAL) * (1 + 2 * len(STARTS)) and len(set(PLANS)) == len(PLANS)
     assert Plan(0, 0.0, "maintain") in PLANS and Plan(-1, 0.0, "accelerate") in PLANS
     assert Plan(1, 3.0, "hard_brake") in PLANS
+
+
+def test_plans_left_out_are_not_tried():
+    # Only a lane change passes the stopped car: restricted to the plans that keep the lane, the
+    # search finds none, in that scenario only.
+    bank = make_bank([stopped_car_ahead(gap=60.0, horizon=400), free_road_goal(goal=(150.0, 250.0))]).validate()
+    in_lane = torch.tensor([p.lane == 0 for p in PLANS])
+    res = search(bank, allowed=torch.stack([in_lane, torch.ones(len(PLANS), dtype=torch.bool)]))
+    assert res.solvable.tolist() == [False, True] and res.plan[0].item() == -1
+    assert search(bank, allowed=torch.zeros(2, len(PLANS), dtype=torch.bool)).solvable.tolist() == [False, False]

@@ -104,3 +104,21 @@ def test_fast_search_matches_brute_force():
     torch.testing.assert_close(ev["neighbors"], ref, atol=1e-5, rtol=1e-5)
     assert env._traffic.window < N  # the search looks at fewer vehicles than all
     assert env._traffic.reach > 0.5 * (math.hypot(vp.length, vp.width) + math.hypot(12.0, 2.5))
+
+
+def test_envs_on_one_bank_index_its_vehicles_once_and_a_changed_bank_again(monkeypatch):
+    import sadrl.envs.traffic as traffic
+    from sadrl.scenarios.builders import random_traffic_bank
+
+    built = []
+    real = traffic.build_traffic_index
+    monkeypatch.setattr(traffic, "build_traffic_index", lambda *a, **k: built.append(1) or real(*a, **k))
+    traffic._INDEXES.clear()
+    bank = random_traffic_bank(3, horizon=30, seed=4)
+    first, second = HighwayEnv(bank, batch_size=2), HighwayEnv(bank, batch_size=3)
+    assert len(built) == 1 and first._traffic is second._traffic
+    bank.veh_x[0, 0, :] += 1.0  # an in-place change: the old index no longer describes the bank
+    third = HighwayEnv(bank, batch_size=2)
+    assert len(built) == 2 and third._traffic is not first._traffic
+    moved = third._traffic.vehicles.x.view(3, 31, -1)[0, :, 0]
+    assert torch.allclose(moved, first._traffic.vehicles.x.view(3, 31, -1)[0, :, 0] + 1.0)

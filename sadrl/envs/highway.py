@@ -29,7 +29,7 @@ from sadrl.envs.road import (
     Road, cached_lane_coordinates, offsets_on_lanes, project_onto_lanes, project_points, tracking_window,
 )
 from sadrl.envs.state import EgoState, HighwayState
-from sadrl.envs.traffic import build_traffic_index, collision_candidates, lane_neighbors
+from sadrl.envs.traffic import cached_traffic_index, collision_candidates, lane_neighbors
 
 __all__ = ["HighwayEnv"]
 
@@ -113,9 +113,9 @@ class HighwayEnv(EnvBase):
         # they replay their recordings.
         veh_s, veh_d, veh_lane = cached_lane_coordinates(self._road, bank, tracking_window(self._road, bank))
         vp = self.config.vehicle
-        self._traffic = build_traffic_index(
+        self._traffic = cached_traffic_index(
             bank.veh_x, bank.veh_y, bank.veh_yaw, bank.veh_v, bank.veh_valid, bank.veh_length, bank.veh_width,
-            veh_s, veh_d, veh_lane, bank.num_lanes, 0.5 * math.hypot(vp.length, vp.width))
+            veh_s, veh_d, veh_lane, num_lanes=bank.num_lanes, ego_radius=0.5 * math.hypot(vp.length, vp.width))
         self._T = T
         # Segments examined each step around the last step's segment: enough for one step
         # of travel at top speed.

@@ -10,6 +10,7 @@ every vehicle that can touch the ego lies within ``K`` places of it in the overa
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import torch
@@ -17,7 +18,12 @@ from torch import Tensor
 
 from sadrl.envs.state import TrafficState
 
-__all__ = ["TrafficIndex", "build_traffic_index", "vehicle_states", "collision_candidates", "lane_neighbors"]
+__all__ = ["TrafficIndex", "build_traffic_index", "cached_traffic_index", "vehicle_states", "collision_candidates",
+           "lane_neighbors"]
+
+#: Recent results of :func:`build_traffic_index`, keyed by the tensors they came from.
+_INDEXES: OrderedDict = OrderedDict()
+_INDEXES_SIZE = 2
 
 
 @dataclass(frozen=True)
@@ -100,6 +106,23 @@ def build_traffic_index(
         lane_order=lane_order[..., :M].reshape(S * T * num_lanes, M).contiguous(),
         window=window, reach=reach, N=N, T=T, L=num_lanes,
     )
+
+
+def cached_traffic_index(*tensors: Tensor, num_lanes: int, ego_radius: float) -> TrafficIndex:
+    """:func:`build_traffic_index` of ``tensors`` (its tensor arguments in order), reused when the
+    same tensors come again: envs built one after another on one bank (the scenario checks build
+    several) index its vehicles once. The key is each tensor's storage, version counter (bumped by
+    every in-place change), shape and device; the entry holds the tensors, so that a new tensor at
+    a freed address cannot take an old key."""
+    key = tuple((t.data_ptr(), t._version, tuple(t.shape), str(t.device)) for t in tensors) + (num_lanes, ego_radius)
+    if key in _INDEXES:
+        _INDEXES.move_to_end(key)
+        return _INDEXES[key][1]
+    index = build_traffic_index(*tensors, num_lanes=num_lanes, ego_radius=ego_radius)
+    _INDEXES[key] = (tensors, index)
+    while len(_INDEXES) > _INDEXES_SIZE:
+        _INDEXES.popitem(last=False)
+    return index
 
 
 def vehicle_states(index: TrafficIndex, step_row: Tensor, vehicle: Tensor) -> TrafficState:

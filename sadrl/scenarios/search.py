@@ -62,21 +62,24 @@ class SearchResult:
 
 
 def search(bank: ScenarioBank, plans: tuple[Plan, ...] = PLANS, chunk: int = 4096,
-           options: OptionConfig | None = None, shield: ShieldConfig | None = None) -> SearchResult:
+           options: OptionConfig | None = None, shield: ShieldConfig | None = None,
+           allowed: Tensor | None = None) -> SearchResult:
     """Try the plans in every scenario; scenario-plan pairs run together in batches of ``chunk``.
 
     First every plan that keeps the lane and the immediate lane changes that do not brake;
-    the other plans only for the scenarios those did not solve.
+    the other plans only for the scenarios those did not solve. ``allowed`` ``(S, len(plans))``
+    bool, if given, names the pairs worth trying (the others count as failing and never run):
+    e.g. only the plans that keep the lane where a lane change could not count.
     """
     S, P = bank.batch_size[0], len(plans)
+    allowed = torch.ones(S, P, dtype=torch.bool) if allowed is None else allowed.to(torch.bool).cpu()
     success = torch.zeros(S, P, dtype=torch.bool)
     braking = ("brake", "hard_brake")
-    first = [i for i, p in enumerate(plans) if p.lane == 0 or (p.start == 0.0 and p.longitudinal not in braking)]
-    rest = [i for i in range(P) if i not in first]
-    _run(bank, plans, torch.cartesian_prod(torch.arange(S), torch.tensor(first)), success, chunk, options, shield)
-    open_ = (~success.any(1)).nonzero()[:, 0]
-    if len(open_) and rest:
-        _run(bank, plans, torch.cartesian_prod(open_, torch.tensor(rest)), success, chunk, options, shield)
+    first = torch.tensor([p.lane == 0 or (p.start == 0.0 and p.longitudinal not in braking) for p in plans])
+    _run(bank, plans, (allowed & first).nonzero(), success, chunk, options, shield)
+    rest = allowed & ~first & ~success.any(1, keepdim=True)
+    if rest.any():
+        _run(bank, plans, rest.nonzero(), success, chunk, options, shield)
     in_lane = torch.tensor([p.lane == 0 for p in plans])
     found = torch.where(success.any(1), success.float().argmax(1), torch.full((S,), -1))
     return SearchResult(solvable=success.any(1), solvable_in_lane=(success & in_lane).any(1), plan=found)

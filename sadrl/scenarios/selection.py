@@ -2,25 +2,31 @@
 
 :func:`select_scenarios` draws critical (or naturalistic) drafts until enough pass and counts
 what it dropped and why; :func:`select_easy` draws mild drafts that "maintain" solves, for sets
-with easy scenarios. Both check drafts in banks of up to 64 at a time.
+with easy scenarios. Both check drafts in banks of up to :data:`DRAFT_BATCH` at a time;
+:func:`critical_verdicts` is the check of critical drafts that the scenario stream shares.
 """
 
 from __future__ import annotations
+
+import math
 
 import torch
 
 from sadrl.envs.metrics import Termination
 from sadrl.scenarios.builders import make_bank
 from sadrl.scenarios.naturalistic import generate_naturalistic
-from sadrl.scenarios.search import search
+from sadrl.scenarios.search import PLANS, search
 from sadrl.scenarios.synthetic import MILD, SyntheticConfig, generate
 from sadrl.scenarios.types import Scenario
 from sadrl.scenarios.verify import feasibility_problems, maintain_outcomes, unavoidable_at_start
 
-__all__ = ["MIN_REACTION", "feasible_drafts", "select_scenarios", "select_easy"]
+__all__ = ["MIN_REACTION", "DRAFT_BATCH", "feasible_drafts", "critical_verdicts", "select_scenarios", "select_easy"]
 
 #: Least time between the start and the collision of "maintain" when only a lane change solves [s].
 MIN_REACTION = 6.5
+#: Most drafts checked in one bank: a simulator step costs about as much for a few rows as for
+#: hundreds, so larger banks check each draft for less.
+DRAFT_BATCH = 256
 
 
 def feasible_drafts(draw, count: int, stats: dict, check_start: bool = True):
@@ -45,6 +51,47 @@ def feasible_drafts(draw, count: int, stats: dict, check_start: bool = True):
     return feasible, bank, free
 
 
+def critical_verdicts(bank, dt: torch.Tensor, tried: torch.Tensor | None = None, exclude_easy: bool = True,
+                      min_reaction: float = MIN_REACTION) -> tuple[list[str | None], torch.Tensor]:
+    """Why each critical draft of ``bank`` fails the selection, or None where it passes.
+
+    A draft fails as ``easy`` when "maintain" reaches its goal (with ``exclude_easy``), as
+    ``too_little_time`` when no plan that keeps the lane solves it and "maintain" collides sooner
+    than ``min_reaction`` seconds after the start (a lane change would have too little time to
+    count, so lane changes are not searched there), and as ``unsolvable`` when no plan of
+    :func:`~sadrl.scenarios.search.search` solves it.
+
+    Args:
+        bank: the drafts.
+        dt: ``(S,)`` float64, each draft's time step [s].
+        tried: ``(S,)`` bool, the drafts to check (the others get ``"untried"``); None: all.
+
+    Returns:
+        The verdicts, and ``(S,)`` bool: where "maintain" reaches the goal.
+    """
+    S = len(dt)
+    tried = torch.ones(S, dtype=torch.bool) if tried is None else tried
+    codes, ends = maintain_outcomes(bank, with_steps=True)
+    easy = codes == int(Termination.GOAL_REACHED)
+    early = (codes == int(Termination.COLLISION)) & (ends.double() * dt < min_reaction)
+    searched = tried & ~(easy & exclude_easy)
+    in_lane = torch.tensor([p.lane == 0 for p in PLANS])
+    found = search(bank, allowed=searched[:, None] & (in_lane | ~early[:, None]))
+    verdicts: list[str | None] = []
+    for i in range(S):
+        if not tried[i]:
+            verdicts.append("untried")
+        elif easy[i] and exclude_easy:
+            verdicts.append("easy")
+        elif early[i] and not found.solvable_in_lane[i]:
+            verdicts.append("too_little_time")
+        elif not found.solvable[i]:
+            verdicts.append("unsolvable")
+        else:
+            verdicts.append(None)
+    return verdicts, easy
+
+
 def select_scenarios(kind: str, n: int, gen: torch.Generator, config: SyntheticConfig, exclude_easy: bool,
                      report=None, min_reaction: float = MIN_REACTION) -> tuple[list[Scenario], dict]:
     """Generate until ``n`` scenarios pass; count what was dropped and why.
@@ -59,38 +106,35 @@ def select_scenarios(kind: str, n: int, gen: torch.Generator, config: SyntheticC
     stats = {"generated": 0, "infeasible": 0, "unavoidable_start": 0, "easy": 0, "unsolvable": 0, "too_little_time": 0}
     while len(accepted) < n:
         draw = (lambda: generate_naturalistic(gen)) if kind == "naturalistic" else (lambda: generate(kind, gen, config))
-        # Critical drafts fail the checks about half the time; traffic drafts rarely do.
-        size = (n - len(accepted) + 2) if kind == "naturalistic" else 2 * (n - len(accepted)) + 4
-        feasible, bank, free = feasible_drafts(draw, min(64, size), stats)
+        feasible, bank, free = feasible_drafts(draw, _drafts_wanted(kind, n - len(accepted), len(accepted), stats),
+                                               stats)
         if not free.any():
             continue
-        codes, ends = maintain_outcomes(bank, with_steps=True)
         if kind == "naturalistic":  # everyday traffic: kept when feasible, easy or not (counted)
+            codes = maintain_outcomes(bank)
             stats["easy"] += int((free & (codes == int(Termination.GOAL_REACHED))).sum())
             accepted += [sc for sc, ok in zip(feasible, free.tolist()) if ok][: n - len(accepted)]
             report(len(accepted))
             continue
-        found = search(bank)
-        for i, sc in enumerate(feasible):
-            if not free[i]:
-                continue
-            easy = codes[i].item() == int(Termination.GOAL_REACHED)
-            stats["easy"] += int(easy)
-            if easy and exclude_easy:
-                continue
-            if not found.solvable[i]:
-                stats["unsolvable"] += 1
-                continue
-            crash = codes[i].item() == int(Termination.COLLISION)
-            if not found.solvable_in_lane[i] and crash and ends[i].item() * sc.dt < min_reaction:
-                stats["too_little_time"] += 1
-                continue
-            if len(accepted) < n:
+        dt = torch.tensor([sc.dt for sc in feasible], dtype=torch.float64)
+        verdicts, easy = critical_verdicts(bank, dt, free, exclude_easy, min_reaction)
+        stats["easy"] += int((free & easy).sum())
+        for sc, verdict in zip(feasible, verdicts):
+            if verdict in ("unsolvable", "too_little_time"):
+                stats[verdict] += 1
+            elif verdict is None and len(accepted) < n:
                 accepted.append(sc)
         report(len(accepted))
     feasible_total = stats["generated"] - stats["infeasible"]
     stats["maintain_goal_share_of_feasible"] = stats["easy"] / max(feasible_total, 1)
     return accepted, stats
+
+
+def _drafts_wanted(kind: str, missing: int, passed: int, stats: dict) -> int:
+    """How many drafts to check next for ``missing`` more scenarios: by the share that passed so
+    far (at first: half the critical drafts pass, nearly all traffic drafts), a few more for luck."""
+    share = passed / stats["generated"] if stats["generated"] else (1.0 if kind == "naturalistic" else 0.5)
+    return min(DRAFT_BATCH, math.ceil(missing / max(share, 0.05) * 1.1) + 2)
 
 
 def select_easy(kind: str, n: int, gen: torch.Generator, report=None) -> tuple[list[Scenario], dict]:
@@ -99,7 +143,7 @@ def select_easy(kind: str, n: int, gen: torch.Generator, report=None) -> tuple[l
     accepted: list[Scenario] = []
     stats = {"generated": 0, "infeasible": 0, "not_easy": 0}
     while len(accepted) < n:
-        feasible, bank, _ = feasible_drafts(lambda: generate(kind, gen, MILD), min(64, 2 * (n - len(accepted)) + 4),
+        feasible, bank, _ = feasible_drafts(lambda: generate(kind, gen, MILD), min(DRAFT_BATCH, 2 * (n - len(accepted)) + 4),
                                             stats, check_start=False)  # "maintain" solves the ones kept: their start is free
         if not feasible:
             continue

@@ -32,16 +32,14 @@ import torch
 from torch import Tensor
 
 from sadrl.envs.bank import ScenarioBank
-from sadrl.envs.metrics import Termination
 from sadrl.envs.refill import refill, widen
 from sadrl.scenarios.builders import make_bank, random_traffic_bank
 from sadrl.scenarios.building import DEFAULT_SIZES
 from sadrl.scenarios.naturalistic import TrafficConfig, generate_naturalistic
-from sadrl.scenarios.search import search
-from sadrl.scenarios.selection import MIN_REACTION
+from sadrl.scenarios.selection import critical_verdicts
 from sadrl.scenarios.synthetic import SyntheticConfig, generate
 from sadrl.scenarios.types import Scenario
-from sadrl.scenarios.verify import feasibility_problems, maintain_outcomes, unavoidable_at_start
+from sadrl.scenarios.verify import feasibility_problems, unavoidable_at_start
 
 __all__ = ["KIND_SHARES", "Sizes", "stream_sizes", "scenario_seed", "stream_block", "pad_bank", "ScenarioStream"]
 
@@ -140,19 +138,13 @@ def _verdicts(kinds: list[str], drafts: list[Scenario], sizes: Sizes) -> list[st
             out[i] = "too_large"
         elif kinds[i] != "naturalistic":  # everyday traffic is kept when feasible, easy or not
             critical.append(j)
-    if critical:
-        part = bank[torch.tensor(critical)]
-        codes, ends = maintain_outcomes(part, with_steps=True)
-        found = search(part)
-        for c, j in enumerate(critical):
-            i = feasible_of[j]
-            if codes[c] == int(Termination.GOAL_REACHED):
-                out[i] = "easy"
-            elif not found.solvable[c]:
-                out[i] = "unsolvable"
-            elif (not found.solvable_in_lane[c] and codes[c] == int(Termination.COLLISION)
-                  and ends[c].item() * drafts[i].dt < MIN_REACTION):
-                out[i] = "too_little_time"
+    if critical:  # checked on the whole bank, whose env set-up the start check cached
+        tried = torch.zeros(len(feasible_of), dtype=torch.bool)
+        tried[critical] = True
+        dt = torch.tensor([drafts[i].dt for i in feasible_of], dtype=torch.float64)
+        verdicts, _ = critical_verdicts(bank, dt, tried)
+        for j in critical:
+            out[feasible_of[j]] = verdicts[j]
     return out
 
 
