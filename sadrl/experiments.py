@@ -56,12 +56,12 @@ def load_experiment(name: str) -> dict:
 
 def _set_folder(name: str, spec: dict) -> Path:
     """A named set of the experiment: ``default``, or built from ``spec`` on first use."""
-    from sadrl.scenarios.building import build_synthetic_set, default_set_dir, ensure_default_set
+    from sadrl.scenarios.building import build_synthetic_set, built_by_this_selection, default_set_dir, ensure_default_set
 
     if name == "default":
         return ensure_default_set()
     folder = default_set_dir().parent / "experiments" / name
-    if not (folder / "manifest.json").exists():
+    if not built_by_this_selection(folder):
         sizes = {kind: tuple(v) for kind, v in spec["sizes"].items()}
         build_synthetic_set(folder, sizes, seed=int(spec.get("seed", 0)), easy_share=float(spec.get("easy_share", 0.0)),
                             overwrite=folder.exists())

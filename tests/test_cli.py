@@ -199,6 +199,7 @@ def _sadrl(*args, env=None):
                           env={**environ, **(env or {})}, cwd=root, timeout=300)
 
 
+@pytest.mark.slow
 def test_the_command_prints_no_traceback_unless_debugging(tmp_path):
     missing = str(tmp_path / "missing.xml")
     plain = _sadrl("scenarios", "render", missing, "-o", str(tmp_path / "x.png"))

@@ -72,6 +72,7 @@ def test_the_same_seed_builds_the_same_files(built, tmp_path):
         assert torch.equal(cached.veh_x, fresh.veh_x) and torch.equal(cached.lane_xy, fresh.lane_xy)
 
 
+@pytest.mark.slow
 def test_a_failing_worker_names_its_part(tmp_path):
     parts = [ds._Part(str(tmp_path / kind), "train", kind, 1, 0, 0, 0, ds.SyntheticConfig(), True, False)
              for kind in ("A", "nonsense")]
@@ -241,8 +242,37 @@ def test_cli_build_and_the_default_set(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("SADRL_DATA", str(tmp_path / "data"))
     monkeypatch.setattr(ds, "DEFAULT_SIZES", {"A": (1, 1)})
     folder = ds.ensure_default_set(stream=None)
-    assert folder == tmp_path / "data" / "default-v4" and (folder / "manifest.json").exists()
+    assert folder == tmp_path / "data" / "default-v5" and (folder / "manifest.json").exists()
     assert ds.ensure_default_set(stream=None) == folder  # built once
+    assert ds.built_by_this_selection(folder)  # its manifest records the selection that built it
+
+
+def test_a_default_set_built_by_another_selection_is_built_again(tmp_path, monkeypatch):
+    import io
+    import json
+
+    from sadrl.modules.shield import ShieldConfig
+    from sadrl.scenarios import selection
+
+    monkeypatch.setenv("SADRL_DATA", str(tmp_path))
+    builds = []
+    monkeypatch.setattr(ds, "build_synthetic_set", lambda folder, *a, **k: builds.append(folder) or (
+        folder.mkdir(parents=True, exist_ok=True),
+        (folder / "manifest.json").write_text(json.dumps({"selection": selection.selection_fingerprint()}))))
+    folder = ds.ensure_default_set(stream=None)
+    assert builds == [folder] and ds.ensure_default_set(stream=None) == folder and len(builds) == 1
+    # The generators', the shield's or the selection's code changes: the old set no longer counts.
+    monkeypatch.setattr(selection, "SELECTION_VERSION", selection.SELECTION_VERSION + 1)
+    assert not ds.built_by_this_selection(folder)
+    err = io.StringIO()
+    assert ds.ensure_default_set(stream=err) == folder and len(builds) == 2
+    assert err.getvalue() == f"sadrl: {folder}: built by another version of the scenario selection; building it again\n"
+    (folder / "manifest.json").write_text("{not json")
+    assert not ds.built_by_this_selection(folder)
+    # Another default of the shield is another selection too.
+    before = selection.selection_fingerprint()
+    monkeypatch.setattr(selection, "ShieldConfig", lambda: ShieldConfig(lead_decel=0.0))
+    assert selection.selection_fingerprint() != before
 
 
 @pytest.mark.slow

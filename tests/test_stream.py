@@ -27,6 +27,7 @@ def same(a: ScenarioBank, b: ScenarioBank) -> bool:
     return all(torch.equal(x, fields(b)[name]) for name, x in fields(a).items())
 
 
+@pytest.mark.slow
 def test_a_stream_is_the_same_for_its_seed_wherever_it_is_generated():
     # In this process and in a worker, taken in different chunks: bit-equal banks; another seed differs.
     here = ScenarioStream(5, workers=0, block=2)
@@ -88,6 +89,7 @@ def config(tmp_path, *overrides, name="a2c"):
         "logger.backend=none", *overrides])
 
 
+@pytest.mark.slow
 def test_every_reset_of_a_training_run_plays_a_new_scenario(tmp_path, monkeypatch):
     played = []  # (k, row, fingerprint of the row's new scenario) at every reset
     draw = ScenarioStream.draw

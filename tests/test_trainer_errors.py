@@ -53,9 +53,13 @@ CASES = {  # override -> what the one line names
     "env.batch_size=0": "env.batch_size must be >= 1, got 0",
     "device=cuda": "CUDA is not available",
 }
+#: Run by default: one case of each kind (a composition error, a type, a range, a device, each
+#: checkpoint error); the others, each a subprocess of its own, carry the ``slow`` mark (the range
+#: checks all run in process in ``test_values_are_checked_for_range``).
+DEFAULT_CASES = ("resume=/nonexistent.pt", "truncated", "+foo=1", "seed=1.5", "collector.total_frames=-5", "device=cuda")
 
 
-@pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.parametrize("case", [c if c in DEFAULT_CASES else pytest.param(c, marks=pytest.mark.slow) for c in CASES])
 def test_a_user_error_is_one_line_and_a_non_zero_exit(tmp_path, case):
     if case == "device=cuda" and torch.cuda.is_available():
         pytest.skip("CUDA is available here")

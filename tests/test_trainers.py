@@ -173,6 +173,7 @@ def test_the_tests_during_training_leave_training_as_it_was(tmp_path):
     assert all(torch.equal(weights["320"][k], weights["640"][k]) for k in weights["320"])
 
 
+@pytest.mark.slow
 def test_the_episode_video_and_the_table_per_type_leave_training_as_it_was(tmp_path):
     import csv
 
@@ -197,6 +198,7 @@ def test_the_episode_video_and_the_table_per_type_leave_training_as_it_was(tmp_p
         train(config(tmp_path, "collector.total_frames=320", "logger.backend=csv", "logger.video_scenario=8"))
 
 
+@pytest.mark.slow
 def test_the_table_per_type_splits_the_test_split_by_scenario_type(tmp_path):
     from sadrl.envs.metrics import Termination
     from sadrl.evaluate import EvalResult
@@ -437,7 +439,8 @@ def test_reward_settings_reach_the_training_env_and_frame_counts_are_whole(tmp_p
 
 @pytest.mark.parametrize("algo, present, absent", [
     ("a2c", ["hierarchy:", "reward:", "critic_steps:", "total_frames:"], ["buffer:", "clip_epsilon:", "quantiles:"]),
-    ("qrdqn", ["buffer:", "explore:", "quantiles:", "kappa:"], ["hierarchy:", "gae_lambda:", "double_dqn:"]),
+    pytest.param("qrdqn", ["buffer:", "explore:", "quantiles:", "kappa:"], ["hierarchy:", "gae_lambda:", "double_dqn:"],
+                 marks=pytest.mark.slow),
 ])
 def test_help_lists_the_keys_of_the_trainer_and_no_groups(algo, present, absent):
     import subprocess

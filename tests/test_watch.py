@@ -54,6 +54,7 @@ def test_an_unknown_video_format_is_refused(tmp_path):
         write_video([np.zeros((2, 2, 3), np.uint8)], tmp_path / "v.avi")
 
 
+@pytest.mark.slow
 def test_sadrl_watch_writes_a_video_for_a_baseline_and_a_checkpoint(tmp_path, capsys):
     from sadrl.cli import main
     from sadrl.scenarios.building import build_synthetic_set

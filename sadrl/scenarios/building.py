@@ -19,6 +19,7 @@ a synthetic set keeps is :mod:`sadrl.scenarios.selection`; loading a split is
 from __future__ import annotations
 
 import dataclasses
+import json
 import multiprocessing
 import os
 import pickle
@@ -43,14 +44,14 @@ from sadrl.scenarios.commonroad_write import write_commonroad
 from sadrl.scenarios.from_commonroad import (extract_ego_scenarios, scenario_from_commonroad, split_by_recording,
                                              time_step_of)
 from sadrl.scenarios.search import PLANS
-from sadrl.scenarios.selection import MIN_REACTION, select_easy, select_scenarios
+from sadrl.scenarios.selection import MIN_REACTION, select_easy, select_scenarios, selection_fingerprint
 from sadrl.scenarios.synthetic import TYPES, SyntheticConfig
 from sadrl.scenarios.to_commonroad import commonroad_from_scenario
 from sadrl.scenarios.types import Scenario
 from sadrl.scenarios.verify import feasibility_problems, maintain_outcomes
 
 __all__ = ["KINDS", "PAPER_SIZES", "DEFAULT_SIZES", "build_synthetic_set", "build_real_road_set", "default_set_dir",
-           "ensure_default_set"]
+           "built_by_this_selection", "ensure_default_set"]
 
 #: Kinds a synthetic build knows: the critical types and simulated naturalistic traffic.
 KINDS = TYPES + ("naturalistic",)
@@ -259,7 +260,7 @@ def build_synthetic_set(out: str | os.PathLike, sizes: dict[str, tuple[int, int]
     with _Staging(Path(out), overwrite) as stage:
         ranges = {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(config).items()}
         manifest = {"kind": "synthetic", "seed": seed, "exclude_easy": exclude_easy or easy_share > 0,
-                    "easy_share": easy_share, "min_reaction_s": MIN_REACTION,
+                    "easy_share": easy_share, "min_reaction_s": MIN_REACTION, "selection": selection_fingerprint(),
                     "solvability": f"{len(PLANS)} option sequences through the pilot and the shield "
                                    "(sadrl.scenarios.search.PLANS)",
                     "config": ranges, "splits": {split: {} for split in SPLITS}}
@@ -362,18 +363,27 @@ def build_real_road_set(out: str | os.PathLike, recordings: list, test_share: fl
 
 
 def default_set_dir() -> Path:
-    """Where the embedded default set lives: ``$SADRL_DATA/default-v4`` or ``~/.cache/sadrl/default-v4``.
-
-    The scenarios are those of earlier builds, only compressed now: a folder built before holds
-    them as plain ``.xml`` and is used as it is (remove it to have it built again, its scenario files a twentieth the size).
-    """
+    """Where the embedded default set lives: ``$SADRL_DATA/default-v5`` or ``~/.cache/sadrl/default-v5``."""
     base = Path(os.environ.get("SADRL_DATA", Path.home() / ".cache" / "sadrl"))
-    return base / "default-v4"
+    return base / "default-v5"
+
+
+def built_by_this_selection(folder: Path) -> bool:
+    """Whether the synthetic set in ``folder`` exists and its manifest records today's
+    :func:`~sadrl.scenarios.selection.selection_fingerprint` (a set built by code that kept other drafts does not)."""
+    try:
+        return json.loads((Path(folder) / "manifest.json").read_text()).get("selection") == selection_fingerprint()
+    except (OSError, ValueError, AttributeError):
+        return False
 
 
 def ensure_default_set(stream=STDERR) -> Path:
-    """The embedded default set, built deterministically (seed 0, :data:`DEFAULT_SIZES`) on first use."""
+    """The embedded default set, built deterministically (seed 0, :data:`DEFAULT_SIZES`) on first use,
+    and again (saying so on ``stream``) where the set there was built by another selection."""
     folder = default_set_dir()
-    if not (folder / "manifest.json").exists():
+    if not built_by_this_selection(folder):
+        if (folder / "manifest.json").exists() and stream is not None:
+            print(f"sadrl: {folder}: built by another version of the scenario selection; building it again",
+                  file=stream)
         build_synthetic_set(folder, DEFAULT_SIZES, seed=0, overwrite=folder.exists(), stream=stream)
     return folder

@@ -8,25 +8,43 @@ with easy scenarios. Both check drafts in banks of up to :data:`DRAFT_BATCH` at 
 
 from __future__ import annotations
 
+import hashlib
 import math
 
 import torch
 
+from sadrl.envs.config import HighwayConfig
 from sadrl.envs.metrics import Termination
+from sadrl.modules.options import OptionConfig
+from sadrl.modules.shield import ShieldConfig
 from sadrl.scenarios.builders import make_bank
-from sadrl.scenarios.naturalistic import generate_naturalistic
+from sadrl.scenarios.naturalistic import TrafficConfig, generate_naturalistic
 from sadrl.scenarios.search import PLANS, search
 from sadrl.scenarios.synthetic import MILD, SyntheticConfig, generate
 from sadrl.scenarios.types import Scenario
 from sadrl.scenarios.verify import feasibility_problems, maintain_outcomes, unavoidable_at_start
 
-__all__ = ["MIN_REACTION", "DRAFT_BATCH", "feasible_drafts", "critical_verdicts", "select_scenarios", "select_easy"]
+__all__ = ["MIN_REACTION", "DRAFT_BATCH", "SELECTION_VERSION", "selection_fingerprint", "feasible_drafts",
+           "critical_verdicts", "select_scenarios", "select_easy"]
 
 #: Least time between the start and the collision of "maintain" when only a lane change solves [s].
 MIN_REACTION = 6.5
 #: Most drafts checked in one bank: a simulator step costs about as much for a few rows as for
 #: hundreds, so larger banks check each draft for less.
 DRAFT_BATCH = 256
+#: Raised whenever code that decides which drafts pass changes (a generator, the env, the pilot,
+#: the shield, the search), so that sets built before are told apart (:func:`selection_fingerprint`).
+SELECTION_VERSION = 1
+
+
+def selection_fingerprint() -> str:
+    """A digest of what decides the drafts a synthetic set keeps: :data:`SELECTION_VERSION`, the
+    default settings of the generators, the env, the options and the shield, the search's plans
+    and :data:`MIN_REACTION`. A set's manifest records it; a set with another was built by
+    another selection (the default set is then built again)."""
+    inputs = (SELECTION_VERSION, SyntheticConfig(), MILD, TrafficConfig(), HighwayConfig(), OptionConfig(),
+              ShieldConfig(), PLANS, MIN_REACTION)
+    return hashlib.sha256(repr(inputs).encode()).hexdigest()[:16]
 
 
 def feasible_drafts(draw, count: int, stats: dict, check_start: bool = True):
