@@ -358,3 +358,17 @@ def test_the_bank_cache_is_compressed_and_one_that_inflates_too_far_is_rebuilt(b
     monkeypatch.setattr(cache, "make_bank", lambda scenarios: rebuilt.append(1) or make_bank(scenarios))
     again = cache.load_set(out, "test", kinds=["B"])
     assert rebuilt and torch.equal(again.veh_x, first.veh_x)
+
+
+def test_which_drafts_pass_does_not_depend_on_how_many_are_checked_together(monkeypatch):
+    from sadrl.scenarios.synthetic import SyntheticConfig
+
+    def fingerprint(kind):
+        accepted, stats = selection.select_scenarios(kind, 3, torch.Generator().manual_seed(11), SyntheticConfig(),
+                                                     exclude_easy=True)
+        return [(sc.ego, sc.horizon, len(sc.tracks)) for sc in accepted], stats["generated"]
+
+    together = fingerprint("A")
+    monkeypatch.setattr(selection, "DRAFT_BATCH", 2)  # two drafts a bank: many banks, other paddings
+    apart = fingerprint("A")
+    assert apart[0] == together[0] and apart[1] >= 4  # at least two banks were checked
