@@ -1,12 +1,13 @@
 """The paper's experiments: ``sadrl experiment NAME`` runs ``configs/experiments/NAME.yaml``.
 
-An experiment config names scenario sets (built deterministically on first use under
-``$SADRL_DATA/experiments``), training runs (an algorithm, seeds and ``key=value`` overrides of its
+An experiment config names scenario sets (set folders, or sets built deterministically on first
+use under ``$SADRL_DATA/experiments``: synthetic ones, or real-road egos of CommonRoad
+recordings), training runs (an algorithm, seeds and ``key=value`` overrides of its
 trainer config, where ``@SET`` stands for a set's folder), baselines, and the test sets every
 trained policy and baseline is evaluated on. Results go to ``results/experiments/NAME/``:
 
-    results.json       every run: label, algorithm, seed, frames, wall time, G and termination
-                       shares per evaluation set; the baselines; the machine
+    results.json       every run: label, algorithm, seed, frames, wall time, the commit it ran
+                       on, G and termination shares per evaluation set; the baselines; the machine
     table.md           G (%) per policy and evaluation set (mean over seeds, with min-max)
     curves.png         termination-share training curves per label (mean and spread over seeds)
     configs/*.yaml     the exact trainer config of each run
@@ -28,7 +29,7 @@ import yaml
 
 from sadrl.io import STDOUT, atomic_write_json, atomic_write_text
 
-__all__ = ["EXPERIMENTS", "load_experiment", "run_experiment"]
+__all__ = ["EXPERIMENTS", "load_experiment", "run_experiment", "source_commit"]
 
 #: Where the experiment configs live (beside the trainers' configs, ``configs/trainers/``).
 EXPERIMENTS = Path(__file__).resolve().parent / "configs" / "experiments"
@@ -55,17 +56,53 @@ def load_experiment(name: str) -> dict:
 
 
 def _set_folder(name: str, spec: dict) -> Path:
-    """A named set of the experiment: ``default``, or built from ``spec`` on first use."""
-    from sadrl.scenarios.building import build_synthetic_set, built_by_this_selection, default_set_dir, ensure_default_set
+    """A named set of the experiment: ``default``; a folder (``path``); real-road egos of the
+    CommonRoad recordings in a folder (``from``, with ``max_speed_change``, ``test_share``,
+    ``seed``), or a synthetic set (``sizes``, ``seed``, ``easy_share``), both built on first use."""
+    from sadrl.scenarios.building import (build_real_road_set, build_synthetic_set, built_by_this_selection,
+                                          default_set_dir, ensure_default_set)
+    from sadrl.scenarios.commonroad_files import commonroad_files
 
     if name == "default":
         return ensure_default_set()
+    if "path" in spec:
+        folder = Path(spec["path"]).expanduser()
+        if not (folder / "manifest.json").is_file():
+            raise ValueError(f"sets.{name}.path: {folder} is not a scenario set folder (no manifest.json)")
+        return folder
     folder = default_set_dir().parent / "experiments" / name
+    if "from" in spec:
+        recordings = commonroad_files(Path(spec["from"]).expanduser()) if Path(spec["from"]).expanduser().is_dir() else []
+        if not recordings:
+            raise ValueError(f"sets.{name}.from: {spec['from']} holds no CommonRoad recordings")
+        if not (folder / "manifest.json").exists():
+            build_real_road_set(folder, recordings, test_share=float(spec.get("test_share", 0.15)),
+                                seed=int(spec.get("seed", 0)), max_speed_change=spec.get("max_speed_change"),
+                                overwrite=folder.exists())
+        return folder
+    if "sizes" not in spec:
+        raise ValueError(f"sets.{name}: give path, from (recordings) or sizes (a synthetic set)")
     if not built_by_this_selection(folder):
         sizes = {kind: tuple(v) for kind, v in spec["sizes"].items()}
         build_synthetic_set(folder, sizes, seed=int(spec.get("seed", 0)), easy_share=float(spec.get("easy_share", 0.0)),
                             overwrite=folder.exists())
     return folder
+
+
+def source_commit() -> str | None:
+    """The git commit of the checkout sadrl runs from (``+dirty`` with uncommitted changes), None outside one."""
+    import subprocess
+
+    here = Path(__file__).resolve().parent
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=10)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=here, capture_output=True,
+                               text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    if commit.returncode != 0:
+        return None
+    return commit.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
 
 
 def _eval_banks(spec: dict, folders: dict[str, Path]) -> dict:
@@ -103,6 +140,7 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
     results.update({"name": spec["name"], "description": spec.get("description", ""), "paper": spec.get("paper", {}),
                     "machine": machine_info("cpu")})
     results["machine"]["command"] = f"sadrl experiment {name}"
+    commit = source_commit()
     results.setdefault("runs", {})
     used = {e["set"] for e in spec["evaluate"].values()} | {
         o.partition("=@")[2] for r in spec["runs"] for o in r.get("overrides", []) if "=@" in o}
@@ -113,6 +151,7 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
         atomic_write_json(results_file, results)
 
     # Baselines, once per evaluation set.
+    results["baselines_commit"] = commit
     results["baselines"] = {b: {label: _figures(*load_policy(b, bank), bank) for label, bank in banks.items()}
                             for b in spec.get("baselines", [])}
     save()
@@ -141,7 +180,7 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
             for ev_label, bank in banks.items():
                 evals[ev_label] = _figures(*load_policy(str(cfg.checkpoint.path), bank), bank)
             results["runs"][key] = {"label": label, "algo": algo, "seed": seed, "frames": int(last["frames"]),
-                                    "wall_s": wall, "config": text, "eval": evals,
+                                    "wall_s": wall, "commit": commit, "config": text, "eval": evals,
                                     "train_shares": {k[len("train/share_"):]: v for k, v in last.items()
                                                      if k.startswith("train/share_")}}
             save()

@@ -59,3 +59,45 @@ def test_every_shipped_experiment_config_loads_and_a_bad_one_is_named(tmp_path, 
     assert "unknown key(s) ['epochs']" in capsys.readouterr().err
     assert main(["experiment", "nonsense"]) == 1
     assert "experiment 'nonsense'" in capsys.readouterr().err
+
+
+def test_an_experiment_takes_set_folders_and_recordings_and_records_its_commit(tmp_path, monkeypatch, capsys):
+    from sadrl.experiments import source_commit
+    from sadrl.scenarios.building import build_synthetic_set
+
+    from .test_commonroad_read import SHARED
+
+    recordings = SHARED / "commonroad"
+    if not recordings.is_dir():
+        pytest.skip(f"{recordings} is absent: no shared CommonRoad recordings")
+    monkeypatch.setenv("SADRL_DATA", str(tmp_path / "data"))
+    build_synthetic_set(tmp_path / "mine", {"B": (0, 1)}, seed=3, stream=None, workers=1)
+    chosen = tmp_path / "recordings"
+    chosen.mkdir()
+    for name in ("DEU_AachenBrand-1_43225_T-300.cr.xml", "DEU_LocationALower43-1_431805_T-1880.cr.xml"):
+        (chosen / name).symlink_to(recordings / name)
+    spec = tmp_path / "folders.yaml"
+    spec.write_text(f"""
+sets:
+  mine: {{path: {tmp_path / 'mine'}}}
+  real: {{from: {chosen}, max_speed_change: 8, test_share: 0.5}}
+baselines: [maintain]
+evaluate:
+  B: {{set: mine}}
+  real-road: {{set: real}}
+runs: []
+""")
+    results = run_experiment(str(spec), out_root=tmp_path / "results", stream=None)
+    assert results["baselines"]["maintain"]["B"]["scenarios"] == 1
+    real = json.loads((tmp_path / "data" / "experiments" / "real" / "manifest.json").read_text())
+    assert real["kind"] == "real-road" and real["max_speed_change"] == 8
+    assert results["baselines"]["maintain"]["real-road"]["scenarios"] == real["splits"]["test"]["real"]["count"] > 0
+    assert results["baselines_commit"] == source_commit()
+    commit = source_commit()
+    assert commit is None or len(commit.split("+")[0]) == 40
+    # A folder that is no set stops the command with one line naming the key.
+    spec.write_text(spec.read_text().replace(str(tmp_path / "mine"), str(tmp_path / "nothing")))
+    capsys.readouterr()  # what the builds said (a recording read at its true time step)
+    assert main(["experiment", str(spec), "--out", str(tmp_path / "results")]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "sets.mine.path:" in err and "not a scenario set folder" in err
