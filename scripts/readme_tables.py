@@ -67,6 +67,44 @@ def evaluate_table() -> str:
     return "\n".join(lines)
 
 
+def build_table() -> str:
+    """``scripts/bench_build.py``'s builds: every ``results/bench/build-*.json``."""
+    files = sorted((ROOT / "results" / "bench").glob("build-*.json"))
+    if not files:
+        return "_No results yet: run `python scripts/bench_build.py --json results/bench/build-cpu.json`._"
+    lines = ["| file | command | scenarios | wall, start to exit | scenarios/min | kB per scenario | load before / after |",
+             "|---|---|---:|---:|---:|---:|---|"]
+    machines = {}
+    for f in files:
+        data = json.loads(f.read_text())
+        m = data["machine"]
+        machines[f"{m['cpu']}, {m['cores']} cores, torch {m['torch']}"] = True
+        for b in data["builds"]:
+            lines.append(f"| `{f.name}` | `{b['command']}` | {b['scenarios']} | {b['wall_s']:.0f} s | "
+                         f"{b['scenarios_per_min']:.0f} | {b['bytes_per_scenario'] / 1e3:.0f} | "
+                         f"{m['load_average_before'][0]:.2f} / {m['load_average_after'][0]:.2f} |")
+    lines.append("")
+    lines.append(f"Measured on: {'; '.join(machines)}; `python scripts/bench_build.py`. A file named with a commit "
+                 "holds that commit's command, timed the same day on the same machine (`--tree`).")
+    return "\n".join(lines)
+
+
+def build_phases_table() -> str:
+    """Where a selection's time goes: the ``phases`` of ``results/bench/build-cpu.json``."""
+    path = ROOT / "results" / "bench" / "build-cpu.json"
+    phases = json.loads(path.read_text()).get("phases") if path.exists() else None
+    if not phases:
+        return "_No profile yet: run `python scripts/bench_build.py --phases 40 --json results/bench/build-cpu.json`._"
+    names = list(phases[0]["phases_s"])
+    lines = ["| type | scenarios | drafts | wall [s] | " + " | ".join(names) + " |",
+             "|---|---:|---:|---:|" + "---:|" * len(names)]
+    for p in phases:
+        lines.append(f"| {p['kind']} | {p['scenarios']} | {p['drafts']} | {p['wall_s']:.1f} | "
+                     + " | ".join(f"{p['phases_s'][n]:.1f} s ({100 * p['phases_s'][n] / p['wall_s']:.0f} %)"
+                                  for n in names) + " |")
+    return "\n".join(lines + ["", "One process, one thread; `python scripts/bench_build.py --phases N`."])
+
+
 def _profile() -> dict | None:
     f = ROOT / "results" / "bench" / "profile-cpu.json"
     return json.loads(f.read_text()) if f.exists() else None
@@ -242,11 +280,13 @@ TABLES = {"learner": lambda: learner_table(drop=("real",), note=BEFORE_RETIMING)
           "learner-scenarios": lambda: learner_table("scenarios", ("sweep", "1 s, 256x8"), drop=("real",),
                                                      note=BEFORE_RETIMING),
           "learner-shield": lambda: learner_table("shield"), "real-road": real_road_table, "bench-a2c": a2c_bench_table, "bench-env": lambda: bench_table("env"), "default-set": default_set_table,
-          "bench-stack": lambda: bench_table("stack"), "baselines": baselines_table, "bench-evaluate": evaluate_table}
+          "bench-stack": lambda: bench_table("stack"), "baselines": baselines_table, "bench-evaluate": evaluate_table,
+          "bench-build": build_table}
 
 
 #: Tables of docs/PERFORMANCE.md.
-PERFORMANCE_TABLES = {"profile-stack": profile_stack_table, "profile-a2c": profile_a2c_table}
+PERFORMANCE_TABLES = {"profile-stack": profile_stack_table, "profile-a2c": profile_a2c_table,
+                      "profile-build": build_phases_table}
 
 
 def regenerate(path: Path, tables: dict) -> None:
