@@ -89,6 +89,23 @@ def build_table() -> str:
     return "\n".join(lines)
 
 
+def bare_loop_table() -> str:
+    """``scripts/bench_bare_loop.py``'s figures: the trainer beside a bare TorchRL loop."""
+    path = ROOT / "results" / "bench" / "bare-loop-cpu.json"
+    if not path.exists():
+        return "_No results yet: run `python scripts/bench_bare_loop.py --frames 1e6 --json results/bench/bare-loop-cpu.json`._"
+    data = json.loads(path.read_text())
+    m = data["machine"]
+    lines = ["| what | frames | wall, start to exit | steady frames/s |", "|---|---:|---:|---:|"]
+    for name, label in (("bare", "bare TorchRL loop: Collector, GAE at every step, A2CLoss, Adam"),
+                        ("trainer", "`sadrl.trainers.a2c` at its defaults (no logger)")):
+        r = data[name]
+        lines.append(f"| {label} | {r['frames']:,} | {r['wall_s']:.0f} s | {r['steady_frames_per_s']:,.0f} |")
+    lines += ["", f"Measured on {m['cpu']}, {m['cores']} cores, torch {m['torch']}, load before / after "
+              f"{m['load_average_before'][0]:.2f} / {m['load_average_after'][0]:.2f}; `{m['command']}`."]
+    return "\n".join(lines)
+
+
 def build_phases_table() -> str:
     """Where a selection's time goes: the ``phases`` of ``results/bench/build-cpu.json``."""
     path = ROOT / "results" / "bench" / "build-cpu.json"
@@ -281,7 +298,7 @@ TABLES = {"learner": lambda: learner_table(drop=("real",), note=BEFORE_RETIMING)
                                                      note=BEFORE_RETIMING),
           "learner-shield": lambda: learner_table("shield"), "real-road": real_road_table, "bench-a2c": a2c_bench_table, "bench-env": lambda: bench_table("env"), "default-set": default_set_table,
           "bench-stack": lambda: bench_table("stack"), "baselines": baselines_table, "bench-evaluate": evaluate_table,
-          "bench-build": build_table}
+          "bench-build": build_table, "bench-bare-loop": bare_loop_table}
 
 
 #: Tables of docs/PERFORMANCE.md.
