@@ -55,6 +55,9 @@ SETTINGS = {
     "defaults": [],
     "defaults, 3x10^6 frames": ["collector.total_frames=3e6"],
     "defaults, shield without the following-distance rule": ["shield.lead_decel=0"],
+    "defaults, gamma 0.995": ["loss.gamma=0.995"],
+    "defaults, hidden 256x256": ["network.hidden=[256,256]"],
+    "defaults, decide when a lane opens": ["options.decide_when_lane_opens=true"],
 }
 BASELINES = ("maintain", "random", "random-per-step", "untrained", "rule-based")
 

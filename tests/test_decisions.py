@@ -7,10 +7,10 @@ from tensordict.nn import TensorDictSequential
 from torchrl.envs.utils import step_mdp
 from torchrl.objectives.value.functional import generalized_advantage_estimate
 
-from sadrl.modules.baselines import RandomOption
-from sadrl.modules.decisions import decide
+from sadrl.modules.baselines import ConstantOption, RandomOption
+from sadrl.modules.decisions import DecisionRule, decide, open_lanes
 from sadrl.modules.hierarchy import hierarchical_policy, make_env
-from sadrl.modules.options import NUM_OPTIONS, option_index
+from sadrl.modules.options import NUM_OPTIONS, OptionConfig, option_index
 from sadrl.scenarios.builders import random_traffic_bank
 from sadrl.trainers.returns import decision_transitions, smdp_gae
 
@@ -183,3 +183,50 @@ def test_each_row_holds_for_its_own_period():
     for row, alone in ((0, 0.0), (1, 1.0)):
         assert [d[row] for d in decided] == run_rule(proposals, [0] * 25, period=alone)[1]
     assert all(d[0] for d in decided) and [t for t, d in enumerate(decided) if d[1]] == [0, 10, 20]
+
+
+def run_module(proposals, masks, directions=None, period=1.0, on_lane_open=True):
+    """Feed :class:`DecisionRule` a sequence of proposals and masks, its state passed on as a rollout does."""
+    rule = DecisionRule(period, DT, on_lane_open=on_lane_open)
+    hold = TensorDict({"option": torch.zeros(1, dtype=torch.long), "remaining": torch.zeros(1)}, batch_size=[1])
+    if on_lane_open:
+        hold["lanes_open"] = torch.zeros(1, dtype=torch.long)
+    ran, decided = [], []
+    for p, m, d in zip(proposals, masks, directions or [0] * len(proposals)):
+        td = TensorDict({"option": torch.tensor([p]), "pilot": {"direction": torch.tensor([d])},
+                         "action_mask": m[None], "option_hold": hold}, batch_size=[1])
+        td = rule(td)
+        ran.append(int(td["option"])), decided.append(bool(td["decision"]))
+        hold = td["next", "option_hold"]
+    return ran, decided
+
+
+def test_a_lane_that_opens_is_a_decision():
+    masks = torch.ones(25, NUM_OPTIONS, dtype=torch.bool)
+    masks[:5, 4:12] = False  # no lane change allowed until step 5
+    masks[12:, 8:12] = False  # right closes at step 12: no decision
+    proposals = [KEEP_ACC] * 5 + [LEFT_MAINTAIN] + [KEEP_BRAKE] * 19
+    ran, decided = run_module(proposals, masks, [0] * 6 + [1] * 19)  # the pilot runs the change from step 6
+    assert [t for t, d in enumerate(decided) if d] == [0, 5]  # the change holds; the lane closing is no decision
+    assert ran[5] == LEFT_MAINTAIN
+    # Keeping the lane, the opening at step 5 starts a new hold of the period.
+    ran, decided = run_module([KEEP_ACC] * 5 + [KEEP_BRAKE] * 20, masks)
+    assert [t for t, d in enumerate(decided) if d] == [0, 5, 15]
+    # Off (the default), the same masks leave the holds as they were.
+    _, decided = run_module([KEEP_ACC] * 5 + [KEEP_BRAKE] * 20, masks, on_lane_open=False)
+    assert [t for t, d in enumerate(decided) if d] == [0, 10, 20]
+
+
+def test_rollouts_decide_when_a_lane_opens():
+    bank = random_traffic_bank(16, seed=2, horizon=120)
+    decisions = {}
+    for flag in (False, True):
+        env, pilot = make_env(bank, batch_size=16, seed=0, options=OptionConfig(decide_when_lane_opens=flag))
+        data = env.rollout(120, hierarchical_policy(ConstantOption("keep_lane/maintain"), pilot),
+                           break_when_any_done=False)
+        decisions[flag] = data["decision"]
+        lanes = open_lanes(data["action_mask"].reshape(-1, NUM_OPTIONS)).reshape(data.shape)
+        opened = (lanes[:, 1:] & ~lanes[:, :-1]) != 0
+    assert opened.any()  # the premise: lanes open in these rollouts
+    assert decisions[True][:, 1:][opened].all()
+    assert not decisions[False][:, 1:][opened].all()

@@ -47,7 +47,8 @@ class HighwayOptionsGymEnv(gym.Env):
                  shield: ShieldConfig | None = None, render_mode: str | None = None):
         self.render_mode = check_render_mode(render_mode)
         self.env, self.pilot = make_env(default_bank(bank), 1, config, device, seed, options, shield)
-        self.rule = DecisionRule(self.pilot.options.decision_period, self.pilot.dt)
+        self.rule = DecisionRule(self.pilot.options.decision_period, self.pilot.dt,
+                                 on_lane_open=self.pilot.options.decide_when_lane_opens)
         base = observation_space(self.env.base_env)
         self.observation_space = spaces.Dict({**base.spaces, "action_mask": spaces.MultiBinary(NUM_OPTIONS)})
         self.action_space = spaces.Discrete(NUM_OPTIONS)

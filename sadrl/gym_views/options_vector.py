@@ -56,7 +56,8 @@ class HighwayOptionsVectorEnv(VectorEnv):
             raise ValueError("HighwayOptionsVectorEnv: autoreset_mode must be NEXT_STEP or SAME_STEP")
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
         self.env, self.pilot = make_env(default_bank(bank), num_envs, config, device, seed, options, shield)
-        self.rule = DecisionRule(self.pilot.options.decision_period, self.pilot.dt)
+        self.rule = DecisionRule(self.pilot.options.decision_period, self.pilot.dt,
+                                 on_lane_open=self.pilot.options.decide_when_lane_opens)
         self.num_envs = num_envs
         base = observation_space(self.env.base_env)
         self.single_observation_space = spaces.Dict({**base.spaces, "action_mask": spaces.MultiBinary(NUM_OPTIONS)})

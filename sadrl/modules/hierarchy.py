@@ -50,7 +50,8 @@ def make_env(
     """
     base = HighwayEnv(bank, batch_size=batch_size, config=config, device=device, seed=seed)
     pilot = Pilot.for_env(base, options)
-    transform = Compose(pilot_primer(base.batch_size, base.device), decision_primer(base.batch_size, base.device),
+    transform = Compose(pilot_primer(base.batch_size, base.device),
+                        decision_primer(base.batch_size, base.device, pilot.options.decide_when_lane_opens),
                         Shield.for_env(base, pilot, shield))
     return TransformedEnv(base, transform), pilot
 
@@ -74,7 +75,8 @@ def hierarchical_policy(high_level: TensorDictModuleBase, pilot: Pilot,
     """
     if decision_period is None:
         decision_period = policy_period(high_level, pilot)
-    rule = DecisionRule(decision_period, pilot.dt, option_key=pilot.option_key)
+    rule = DecisionRule(decision_period, pilot.dt, option_key=pilot.option_key,
+                        on_lane_open=pilot.options.decide_when_lane_opens)
     return TensorDictSequential(high_level, rule, pilot)
 
 

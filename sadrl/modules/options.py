@@ -65,6 +65,8 @@ class OptionConfig:
             high-level policy decides again [s]; a lane change runs until it ends. One
             simulator step or less decides at every step
             (:mod:`sadrl.modules.decisions`).
+        decide_when_lane_opens: also decide when a lane change the shield did not allow at the
+            previous step becomes allowed (while the ego keeps its lane).
     """
 
     accelerations: tuple[float, float, float, float] = (1.5, 0.0, -3.5, -8.0)
@@ -76,6 +78,7 @@ class OptionConfig:
     stop_speed: float = 8.0
     lateral_speed: float = 5.0
     decision_period: float = 1.0
+    decide_when_lane_opens: bool = False
 
     def __post_init__(self):
         if len(self.accelerations) != len(LONGITUDINAL):
