@@ -58,6 +58,13 @@ SETTINGS = {
     "defaults, gamma 0.995": ["loss.gamma=0.995"],
     "defaults, hidden 256x256": ["network.hidden=[256,256]"],
     "defaults, decide when a lane opens": ["options.decide_when_lane_opens=true"],
+    "defaults, accelerate 0.5 m/s^2": ["options.accelerations=[0.5,0.0,-3.5,-8.0]"],
+    "defaults, accelerate 1.0 m/s^2": ["options.accelerations=[1.0,0.0,-3.5,-8.0]"],
+    "defaults, no acceleration (accelerate 0 m/s^2)": ["options.accelerations=[0.0,0.0,-3.5,-8.0]"],
+    "defaults, accelerate 0.5 m/s^2, decide when a lane opens": ["options.accelerations=[0.5,0.0,-3.5,-8.0]",
+                                                                "options.decide_when_lane_opens=true"],
+    "defaults, accelerate 0.5 m/s^2, 3x10^6 frames": ["options.accelerations=[0.5,0.0,-3.5,-8.0]",
+                                                     "collector.total_frames=3e6"],
 }
 BASELINES = ("maintain", "random", "random-per-step", "untrained", "rule-based")
 
