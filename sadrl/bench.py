@@ -13,7 +13,7 @@ from sadrl.envs.config import HighwayConfig
 from sadrl.envs.highway import HighwayEnv
 from sadrl.scenarios.builders import random_traffic_bank
 
-__all__ = ["machine_info", "bench_env", "bench_stack"]
+__all__ = ["machine_info", "cold_and_warm", "bench_env", "bench_stack"]
 
 
 def machine_info(device: str) -> dict:
@@ -31,6 +31,24 @@ def machine_info(device: str) -> dict:
     if device.startswith("cuda"):
         info["gpu"] = torch.cuda.get_device_name(torch.device(device))
     return info
+
+
+def cold_and_warm(cmd: list[str], cwd: str | os.PathLike, env: dict | None = None) -> tuple[float, float, str]:
+    """``cmd`` run twice with a torch compile cache of its own (``TORCHINDUCTOR_CACHE_DIR``): first
+    empty (cold: everything is compiled), then with what the first run left (warm). Returns both
+    wall clocks from start to exit [s] and the warm run's stdout; a failing run raises."""
+    import subprocess
+    import tempfile
+
+    walls, out = [], ""
+    with tempfile.TemporaryDirectory() as cache:
+        for _ in range(2):
+            t0 = time.perf_counter()
+            done = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, check=True,
+                                  env={**(os.environ if env is None else env), "TORCHINDUCTOR_CACHE_DIR": cache})
+            walls.append(time.perf_counter() - t0)
+            out = done.stdout
+    return walls[0], walls[1], out
 
 
 def _sync(device: str) -> None:

@@ -5,8 +5,8 @@
 
 Both train on the embedded default set's train split. sadrl: ``python -m sadrl.trainers.a2c`` with
 its defaults and with the settings it had before options ran until they end (:data:`SETTINGS`),
-each as a whole command: wall clock from start to exit, and the steady-state frames/s over its last
-10 updates. SB3: ``A2C("MultiInputPolicy")`` (its defaults: 5 steps per
+each as a whole command: wall clock from start to exit with an empty torch compile cache and again
+with the cache the first run left, and the steady-state frames/s over the last 10 updates. SB3: ``A2C("MultiInputPolicy")`` (its defaults: 5 steps per
 update) on 8 gymnasium views ``sadrl/HighwayOptions-v0`` in a ``DummyVecEnv``, the paper's own
 stack (SB3 needs ``pip install stable-baselines3``; without it that row is skipped). Prints the
 figures with the machine and the command; not a test.
@@ -34,20 +34,20 @@ SETTINGS = {
 
 def bench_sadrl(label: str, overrides: list[str], frames: int, threads: int) -> dict:
     """One setting of ``python -m sadrl.trainers.a2c``: wall clock of the whole command, from start to
-    exit (a subprocess: imports, set loading, compilation included), and the steady-state rate over
-    its last 10 updates (read from its CSV log)."""
+    exit (a subprocess: imports, set loading, compilation included), with an empty torch compile
+    cache (cold) and again with the cache it left (warm, :func:`sadrl.bench.cold_and_warm`), and
+    the warm run's steady-state rate over its last 10 updates (read from its CSV log)."""
     import csv
-    import subprocess
     import tempfile
+
+    from sadrl.bench import cold_and_warm
 
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, "-m", "sadrl.trainers.a2c", *overrides, f"collector.total_frames={frames}",
                f"threads={threads}", "logger.backend=csv", f"logger.dir={tmp}/runs", f"eval.interval_frames={10 * frames}",
                f"checkpoint.interval_frames={10 * frames}", f"checkpoint.path={tmp}/a2c.pt", f"hydra.run.dir={tmp}/hydra"]
-        t0 = time.perf_counter()
-        subprocess.run(cmd, cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
-        wall = time.perf_counter() - t0
-        log = next(Path(tmp, "runs").rglob("time/frames_per_s_recent.csv"))
+        wall, warm, _ = cold_and_warm(cmd, ROOT)
+        log = max(Path(tmp, "runs").rglob("time/frames_per_s_recent.csv"), key=lambda f: f.stat().st_mtime)
         rows = list(csv.reader(log.open()))
         recent, total = float(rows[-1][-1]), int(float(rows[-1][0]))
         envs = next((int(o.split("=")[1]) for o in overrides if o.startswith("env.batch_size=")), None)
@@ -56,7 +56,7 @@ def bench_sadrl(label: str, overrides: list[str], frames: int, threads: int) -> 
 
         envs = int(compose_config("a2c").env.batch_size)
     return {"stack": f"sadrl A2C, {label}", "envs": envs, "frames": total, "frames_per_s": recent,
-            "wall_s": wall, "command": " ".join(["python -m sadrl.trainers.a2c", *overrides])}
+            "wall_s": wall, "wall_warm_s": warm, "command": " ".join(["python -m sadrl.trainers.a2c", *overrides])}
 
 
 def bench_sb3(frames: int, threads: int) -> dict | None:
@@ -104,7 +104,8 @@ def main() -> int:
     info["command"] = " ".join(["python", "scripts/bench_a2c.py"] + sys.argv[1:])
     for row in rows:
         print(f"{row['stack']:<58} envs {row['envs']:>5}  {row['frames_per_s']:>10,.0f} frames/s (steady)  "
-              f"{row['wall_s']:>7.1f} s wall, start to exit")
+              f"{row['wall_s']:>7.1f} s wall, start to exit"
+              + (f" ({row['wall_warm_s']:.1f} s warm)" if "wall_warm_s" in row else ""))
     print(f"machine: {info['cpu']}, {info['cores']} cores, {args.threads} threads, torch {info['torch']}")
     if args.json:
         from sadrl.io import atomic_write_text

@@ -9,7 +9,10 @@ and a bare loop that builds the same env and policy (the trainer's own set-up fu
 the pilot, the shield, ``make_collector``) and then only collects, computes TorchRL's GAE at
 every step and takes one ``A2CLoss`` + Adam step per batch: no decisions, no statistics, no
 logging, no checkpoints. The steady rate is over the batches after the first tenth of the run.
-Prints the machine, the commands and the load average before and after; not a test.
+Each command runs twice with a compile cache of its own (``TORCHINDUCTOR_CACHE_DIR``, empty at
+first): cold (torch compiles everything) and then warm (torch's caches from the cold run), so
+neither profits from the other's compilation. Prints the machine, the commands and the load
+average before and after; not a test.
 """
 
 from __future__ import annotations
@@ -21,7 +24,6 @@ T0 = time.perf_counter()
 import argparse  # noqa: E402
 import json  # noqa: E402
 import os  # noqa: E402
-import subprocess  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -71,13 +73,6 @@ def bare(frames: int) -> dict:
     return {"frames": done, "steady_frames_per_s": (f_b - f_a) / (t_b - t_a), "updates": len(marks)}
 
 
-def timed(cmd: list[str]) -> tuple[float, str]:
-    t0 = time.perf_counter()
-    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=True,
-                          env={**os.environ, "PYTHONPATH": str(ROOT), "WANDB_MODE": "offline"})
-    return time.perf_counter() - t0, done.stdout
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=float, default=3e5)
@@ -91,16 +86,17 @@ def main() -> None:
 
     import torch
 
-    from sadrl.bench import machine_info
+    from sadrl.bench import cold_and_warm, machine_info
 
     info = machine_info("cpu")
     info["command"] = " ".join(["python", "scripts/bench_bare_loop.py", *sys.argv[1:]])
     info["load_average_before"] = os.getloadavg()
     print(f"machine: {info}", flush=True)
-    wall, out = timed([sys.executable, __file__, "--frames", str(frames), "--bare-only"])
-    bare_run = {"command": f"bare loop ({Path(__file__).name} --bare-only)", "wall_s": wall,
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "WANDB_MODE": "offline"}
+    cold, warm, out = cold_and_warm([sys.executable, __file__, "--frames", str(frames), "--bare-only"], ROOT, env)
+    bare_run = {"command": f"bare loop ({Path(__file__).name} --bare-only)", "wall_s": cold, "wall_warm_s": warm,
                 **json.loads(out.strip().splitlines()[-1])}
-    print(f"bare loop: {bare_run['frames']:,} frames, {wall:.1f} s start to exit, "
+    print(f"bare loop: {bare_run['frames']:,} frames, {cold:.1f} s start to exit cold, {warm:.1f} s warm, "
           f"{bare_run['steady_frames_per_s']:,.0f} frames/s steady", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, "-c", "import json, sys; from sadrl.trainers import a2c; "
@@ -109,12 +105,12 @@ def main() -> None:
                "print(json.dumps({k: float(v) for k, v in log.items() if k.startswith(('time/', 'frames'))}))",
                f"collector.total_frames={frames}", "logger.backend=none", f"eval.interval_frames={frames}",
                f"checkpoint.interval_frames={frames}", f"checkpoint.path={tmp}/a2c.pt"]
-        wall, out = timed(cmd)
+        cold, warm, out = cold_and_warm(cmd, ROOT, env)
     last = json.loads(out.strip().splitlines()[-1])
     trainer = {"command": f"sadrl.trainers.a2c.main collector.total_frames={frames} logger.backend=none "
-                          f"eval.interval_frames={frames}", "wall_s": wall, "frames": int(last["frames"]),
-               "steady_frames_per_s": last["time/frames_per_s_recent"]}
-    print(f"trainer: {trainer['frames']:,} frames, {wall:.1f} s start to exit, "
+                          f"eval.interval_frames={frames}", "wall_s": cold, "wall_warm_s": warm,
+               "frames": int(last["frames"]), "steady_frames_per_s": last["time/frames_per_s_recent"]}
+    print(f"trainer: {trainer['frames']:,} frames, {cold:.1f} s start to exit cold, {warm:.1f} s warm, "
           f"{trainer['steady_frames_per_s']:,.0f} frames/s over its last 10 updates", flush=True)
     info["load_average_after"] = os.getloadavg()
     print(f"load average before {info['load_average_before']}, after {info['load_average_after']}; "

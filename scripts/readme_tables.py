@@ -26,8 +26,8 @@ def bench_table(what: str) -> str:
     if not files:
         return f"_No benchmark results yet: run `sadrl bench {what} --json results/bench/{what}-cpu.json`._"
     policy = what == "stack"  # the stack rows name their high-level policy
-    lines = ["| file | device | threads | compiled | " + ("policy | " if policy else "") + "B | env-steps/s | ms/step |",
-             "|---|---|---|---|" + ("---|" if policy else "") + "---:|---:|---:|"]
+    lines = ["| file | device | threads | compiled | " + ("policy | " if policy else "") + "vehicles | B | env-steps/s | ms/step |",
+             "|---|---|---|---|" + ("---|" if policy else "") + "---:|---:|---:|---:|"]
     machines, cmds = {}, set()
     for f in files:
         data = json.loads(f.read_text())
@@ -38,10 +38,10 @@ def bench_table(what: str) -> str:
             lines.append(
                 f"| `{f.name}` | {m['device']} | {m['threads']} | {'yes' if data['compile'] else 'no'} | "
                 + (f"{row['policy']} | " if policy else "")
-                + f"{row['B']:,} | {row['env_steps_per_s']:,.0f} | {row['ms_per_step']:.3f} |")
+                + f"{data.get('vehicles', 24)} | {row['B']:,} | {row['env_steps_per_s']:,.0f} | {row['ms_per_step']:.3f} |")
     lines.append("")
     lines.append("Measured on: " + "; ".join(machines) + ". Commands: " + "; ".join(f"`{c}`" for c in sorted(cmds))
-                 + ". A file named with a commit holds that commit's code, measured the same day on the same machine.")
+                 + ". A file named with a commit holds that commit's code.")
     return "\n".join(lines)
 
 
@@ -96,11 +96,13 @@ def bare_loop_table() -> str:
         return "_No results yet: run `python scripts/bench_bare_loop.py --frames 1e6 --json results/bench/bare-loop-cpu.json`._"
     data = json.loads(path.read_text())
     m = data["machine"]
-    lines = ["| what | frames | wall, start to exit | steady frames/s |", "|---|---:|---:|---:|"]
+    lines = ["| what | frames | wall, start to exit: cold compile cache | warm | steady frames/s (warm run) |",
+             "|---|---:|---:|---:|---:|"]
     for name, label in (("bare", "bare TorchRL loop: Collector, GAE at every step, A2CLoss, Adam"),
                         ("trainer", "`sadrl.trainers.a2c` at its defaults (no logger)")):
         r = data[name]
-        lines.append(f"| {label} | {r['frames']:,} | {r['wall_s']:.0f} s | {r['steady_frames_per_s']:,.0f} |")
+        warm = f"{r['wall_warm_s']:.0f} s" if "wall_warm_s" in r else "–"
+        lines.append(f"| {label} | {r['frames']:,} | {r['wall_s']:.0f} s | {warm} | {r['steady_frames_per_s']:,.0f} |")
     lines += ["", f"Measured on {m['cpu']}, {m['cores']} cores, torch {m['torch']}, load before / after "
               f"{m['load_average_before'][0]:.2f} / {m['load_average_after'][0]:.2f}; `{m['command']}`."]
     return "\n".join(lines)
@@ -218,22 +220,24 @@ def a2c_bench_table() -> str:
     files = sorted((ROOT / "results" / "bench").glob("a2c-cpu*.json"), key=lambda f: (f.stem != "a2c-cpu", f.name))
     if not files:
         return "_No results yet: run `python scripts/bench_a2c.py --json results/bench/a2c-cpu.json`._"
-    lines = ["| stack | code | envs | frames run | frames/s, steady | wall clock, start to exit |",
-             "|---|---|---:|---:|---:|---:|"]
+    lines = ["| stack | code | envs | frames run | frames/s, steady | wall clock, start to exit | the same, compile cache warm |",
+             "|---|---|---:|---:|---:|---:|---:|"]
     for f in files:
         data = json.loads(f.read_text())
         m = data["machine"]
         code = "this commit" if f.stem == "a2c-cpu" else f"`{f.stem.removeprefix('a2c-cpu-')}`"
         for row in data["rows"]:
             wall = f"{row['wall_s']:,.0f} s" if "wall_s" in row else ""
+            warm = f"{row['wall_warm_s']:,.0f} s" if "wall_warm_s" in row else "–"
             lines.append(f"| {row['stack']} | {code} | {row['envs']:,} | {row['frames']:,} | {row['frames_per_s']:,.0f} "
-                         f"| {wall} |")
+                         f"| {wall} | {warm} |")
     lines.append("")
     lines.append(f"Measured on: {m['cpu']}, {m['cores']} cores, {m['threads']} threads, torch {m['torch']}. "
                  "Command: `python scripts/bench_a2c.py --json results/bench/a2c-cpu.json` (a commit's code: the "
-                 "same script in a checkout of it, the same day). sadrl's steady rate is over its last 10 "
-                 "updates; its wall clock is the whole `python -m sadrl.trainers.a2c` command (imports, set "
-                 "loading, compilation, the test evaluations).")
+                 "same script in a checkout of it). sadrl's steady rate is over its last 10 "
+                 "updates (of the warm run where there is one); its wall clock is the whole `python -m sadrl.trainers.a2c` command (imports, set "
+                 "loading, compilation, the test evaluations), first with an empty torch compile cache, then "
+                 "with the cache the first run left.")
     return "\n".join(lines)
 
 
@@ -296,7 +300,8 @@ BEFORE_RETIMING = (" Measured before the real-road egos were read at their recor
 TABLES = {"learner": lambda: learner_table(drop=("real",), note=BEFORE_RETIMING),
           "learner-scenarios": lambda: learner_table("scenarios", ("sweep", "1 s, 256x8"), drop=("real",),
                                                      note=BEFORE_RETIMING),
-          "learner-shield": lambda: learner_table("shield"), "real-road": real_road_table, "bench-a2c": a2c_bench_table, "bench-env": lambda: bench_table("env"), "default-set": default_set_table,
+          "learner-shield": lambda: learner_table("shield"),
+          "learner-cutout": lambda: learner_table("cutout", ("shield", "defaults: 1 s, 256x8, following-distance rule")), "real-road": real_road_table, "bench-a2c": a2c_bench_table, "bench-env": lambda: bench_table("env"), "default-set": default_set_table,
           "bench-stack": lambda: bench_table("stack"), "baselines": baselines_table, "bench-evaluate": evaluate_table,
           "bench-build": build_table, "bench-bare-loop": bare_loop_table}
 
