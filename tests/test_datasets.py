@@ -72,6 +72,20 @@ def test_the_same_seed_builds_the_same_files(built, tmp_path):
         assert torch.equal(cached.veh_x, fresh.veh_x) and torch.equal(cached.lane_xy, fresh.lane_xy)
 
 
+def test_the_bank_cache_of_a_build_holds_what_its_files_give(built):
+    """The build writes each split's cache from the scenarios it wrote, not from parsing its files:
+    every field of the cached bank equals the bank read from the files."""
+    out, _ = built
+    for split in ("train", "test"):
+        cached = cache.load_set(out, split)
+        files = commonroad_files(out / split, "*/*")
+        fresh = make_bank([scenario_from_commonroad(read_commonroad(f)) for f in files]).validate()
+        assert cached.batch_size == fresh.batch_size == torch.Size([len(files)])
+        for name in cached.to_dict():
+            a, b = getattr(cached, name), getattr(fresh, name)
+            assert a.dtype == b.dtype and torch.equal(a, b), name
+
+
 @pytest.mark.slow
 def test_a_failing_worker_names_its_part(tmp_path):
     parts = [ds._Part(str(tmp_path / kind), "train", kind, 1, 0, 0, 0, ds.SyntheticConfig(), True, False)

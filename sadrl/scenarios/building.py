@@ -36,10 +36,9 @@ from sadrl.errors import user_error_message
 from sadrl.io import STDERR, atomic_write_json, make_temp_dir, progress_bar
 from sadrl.scenarios.builders import make_bank
 from sadrl.scenarios.cache import write_cache
-from sadrl.scenarios.commonroad_files import commonroad_files
 from sadrl.scenarios.commonroad_limits import DEFAULT_LIMITS, ReadLimits
 from sadrl.scenarios.commonroad_read import read_commonroad
-from sadrl.scenarios.commonroad_types import CommonRoadError
+from sadrl.scenarios.commonroad_types import CommonRoadError, CommonRoadScenario
 from sadrl.scenarios.commonroad_write import write_commonroad
 from sadrl.scenarios.from_commonroad import (extract_ego_scenarios, scenario_from_commonroad, split_by_recording,
                                              time_step_of)
@@ -100,13 +99,16 @@ class _Staging:
             self.abort()
 
 
-def _write_scenarios(folder: Path, prefix: str, scenarios: list[Scenario]) -> None:
-    """``folder/PREFIX_00000.xml.gz`` ...: each scenario as gzip-compressed CommonRoad XML."""
+def _write_scenarios(folder: Path, prefix: str, scenarios: list[Scenario]) -> list[CommonRoadScenario]:
+    """``folder/PREFIX_00000.xml.gz`` ...: each scenario as gzip-compressed CommonRoad XML; returns
+    the CommonRoad scenarios written, in the order of their file names."""
     folder.mkdir(parents=True, exist_ok=True)
+    written = []
     for i, sc in enumerate(scenarios):
         name = f"{prefix}_{i:05d}"
-        write_commonroad(commonroad_from_scenario(sc, benchmark_id=name), folder / f"{name}.xml.gz",
-                         source="sadrl synthetic scenarios")
+        written.append(commonroad_from_scenario(sc, benchmark_id=name))
+        write_commonroad(written[-1], folder / f"{name}.xml.gz", source="sadrl synthetic scenarios")
+    return written
 
 
 @dataclasses.dataclass(frozen=True)
@@ -125,10 +127,17 @@ class _Part:
     read_back: bool
 
 
+#: Relative time to select one scenario of each type (``scripts/bench_build.py --phases``: cut-outs
+#: search the most plans, naturalistic drafts simulate their traffic); the order in which worker processes take the parts.
+_COST = {"cutout": 2.0, "B": 1.6, "naturalistic": 1.5, "A": 1.0}
+
+
 def _build_part(part: _Part, report=None) -> tuple[dict, bytes]:
     """Select and write one part; returns its manifest entry and, with ``read_back``, the pickled
     scenarios as :func:`~sadrl.scenarios.cache.load_set` reads them from the files written (for
-    the bank cache).
+    the bank cache). The writer is lossless (every number is written as the shortest text that
+    reads back as the same float), so they are made from the CommonRoad scenarios written
+    without parsing the files again (``test_the_bank_cache_of_a_build_holds_what_its_files_give``).
 
     Pickled here with the plain pickler: a worker's result travels through multiprocessing's,
     for which torch shares every tensor through a file descriptor of its own.
@@ -142,10 +151,10 @@ def _build_part(part: _Part, report=None) -> tuple[dict, bytes]:
         scenarios = scenarios + easy
         stats["easy_included"], stats["easy_drafts"] = part.n_easy, easy_stats
     folder = Path(part.folder)
-    _write_scenarios(folder, part.kind, scenarios)
+    written = _write_scenarios(folder, part.kind, scenarios)
     back = b""
     if part.read_back:
-        back = pickle.dumps([scenario_from_commonroad(read_commonroad(f)) for f in commonroad_files(folder)])
+        back = pickle.dumps([scenario_from_commonroad(sc) for sc in written])
     return {"count": len(scenarios), **stats}, back
 
 
@@ -196,8 +205,8 @@ def _run_parts(parts: list[_Part], workers: int, stream) -> list[tuple[dict, byt
 
         results: list = [None] * len(parts)
         with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_start_worker, initargs=(queue,)) as pool:
-            # Largest parts first, so that the last to finish are short.
-            order = sorted(range(len(parts)), key=lambda i: -sizes[i])
+            # The costliest parts first, so that the last to finish are short.
+            order = sorted(range(len(parts)), key=lambda i: -sizes[i] * _COST.get(parts[i].kind, 1.0))
             futures = {pool.submit(_build_in_worker, i, parts[i]): i for i in order}
             pending = set(futures)
             try:
