@@ -339,13 +339,15 @@ def test_reward_weights_and_shaping_from_config():
 
 @pytest.mark.slow
 def test_compiled_step_matches_eager(traffic):
-    """torch.compile (what the benchmark uses) changes speed, not results."""
+    """torch.compile (what the benchmark uses) changes speed, not results, and compiles the step
+    once: a rollout with partial resets never fails the compiled step's guards."""
     eager = HighwayEnv(traffic, batch_size=6, seed=2)
     compiled = HighwayEnv(traffic, batch_size=6, seed=2, config=HighwayConfig(compile=True))
     torch.manual_seed(0)
     a = eager.rollout(120, break_when_any_done=False)
     torch.manual_seed(0)
-    b = compiled.rollout(120, break_when_any_done=False)
+    with torch._dynamo.config.patch(error_on_recompile=True):
+        b = compiled.rollout(120, break_when_any_done=False)
     assert (a["next", "termination"] == b["next", "termination"]).all()
     assert a["next", "done"].sum() > 6
     torch.testing.assert_close(a.to_dict(), b.to_dict(), rtol=1e-4, atol=1e-4)

@@ -305,15 +305,18 @@ class HighwayEnv(EnvBase):
             centre_error=d_lane.abs() / hw_lane, time=time,
         )
 
-    def _advance(self, state: HighwayState, action: Tensor) -> tuple[HighwayState, dict[str, Tensor]]:
+    def _advance(self, state: HighwayState, action: Tensor, low: Tensor, high: Tensor) -> tuple[HighwayState, dict[str, Tensor]]:
         """One step of every sub-env: dynamics, observation, termination and reward.
+
+        ``low`` and ``high`` are the action spec's bounds, read by the caller: the spec's lookups
+        (TorchRL caches them in a dict that grows) must stay outside the compiled step, whose
+        guards would otherwise fail on the second call and compile it again.
 
         Returns the state after the step and the step's outputs (observation, termination
         code, reward, flags).
         """
         cfg, bank, scen = self.config, self.bank, state.scenario
-        spec = self.action_spec.space
-        action = torch.maximum(torch.minimum(action, spec.high), spec.low)
+        action = torch.maximum(torch.minimum(action, high), low)
         dt = bank.dt[scen]
         new = rk4_step(state.ego, action, dt, cfg.vehicle, allow_reverse=cfg.allow_reverse)
         t = state.t + 1
@@ -340,7 +343,8 @@ class HighwayEnv(EnvBase):
             if self.config.invalid_action == "raise":
                 raise ValueError(f"HighwayEnv: NaN in 'action' of sub-env(s) {bad[:10]}")
             action = torch.nan_to_num(action, nan=0.0)
-        state, out = self._core(HighwayState.from_tensordict(tensordict["state"]), action)
+        space = self.action_spec.space
+        state, out = self._core(HighwayState.from_tensordict(tensordict["state"]), action, space.low, space.high)
         terminated, truncated = out["terminated"], out["truncated"]
         return TensorDict(
             {
