@@ -161,7 +161,7 @@ def profile_a2c_table() -> str:
 def default_set_table() -> str:
     f = ROOT / "results" / "default-set" / "manifest.json"
     if not f.exists():
-        return "_No manifest yet: copy `$SADRL_DATA/default-v5/manifest.json` to `results/default-set/`._"
+        return "_No manifest yet: copy `$SADRL_DATA/default-v6/manifest.json` to `results/default-set/`._"
     m = json.loads(f.read_text())
     lines = ["| split | kind | scenarios | drafts | infeasible | easy | unsolvable | < 6.5 s | maintain goal share |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|"]

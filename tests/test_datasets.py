@@ -256,7 +256,7 @@ def test_cli_build_and_the_default_set(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("SADRL_DATA", str(tmp_path / "data"))
     monkeypatch.setattr(ds, "DEFAULT_SIZES", {"A": (1, 1)})
     folder = ds.ensure_default_set(stream=None)
-    assert folder == tmp_path / "data" / "default-v5" and (folder / "manifest.json").exists()
+    assert folder == tmp_path / "data" / "default-v6" and (folder / "manifest.json").exists()
     assert ds.ensure_default_set(stream=None) == folder  # built once
     assert ds.built_by_this_selection(folder)  # its manifest records the selection that built it
 
@@ -336,9 +336,9 @@ def test_a_lane_change_only_scenario_needs_6_5_s_before_the_maintain_collision(m
         stats["generated"] += count
         return batch, batch, torch.ones(count, dtype=torch.bool)
 
-    def outcomes(batch, with_steps=False):
-        return (torch.full((len(batch),), int(Termination.COLLISION)),
-                torch.tensor([cases[sc.horizon]["crash"] for sc in batch]))
+    def outcomes(batch, with_steps=False, shielded=False):
+        codes = torch.full((len(batch),), int(Termination.COLLISION))
+        return (codes, torch.tensor([cases[sc.horizon]["crash"] for sc in batch])) if with_steps else codes
 
     def search(batch, allowed):
         lane_changes_tried.extend((sc.horizon, bool(a[~in_lane].any())) for sc, a in zip(batch, allowed))
@@ -372,6 +372,25 @@ def test_the_bank_cache_is_compressed_and_one_that_inflates_too_far_is_rebuilt(b
     monkeypatch.setattr(cache, "make_bank", lambda scenarios: rebuilt.append(1) or make_bank(scenarios))
     again = cache.load_set(out, "test", kinds=["B"])
     assert rebuilt and torch.equal(again.veh_x, first.veh_x)
+
+
+def test_a_draft_that_maintain_solves_under_the_shield_is_easy():
+    """The "maintain" baseline runs under the shield, which brakes where keeping the speed would
+    collide: a draft it solves is easy, though keeping lane and speed alone collides there."""
+    from sadrl.scenarios.synthetic import SyntheticConfig
+    from sadrl.scenarios.verify import feasibility_problems
+
+    gen = torch.Generator().manual_seed(5)
+    drafts = [d for d in (generate("B", gen, SyntheticConfig()) for _ in range(48)) if not feasibility_problems(d)]
+    bank = make_bank(drafts).validate()
+    goal = int(Termination.GOAL_REACHED)
+    plain, shielded = maintain_outcomes(bank) == goal, maintain_outcomes(bank, shielded=True) == goal
+    assert (shielded & ~plain).any()  # drafts the shield makes maintain solve
+    dt = torch.tensor([d.dt for d in drafts], dtype=torch.float64)
+    verdicts, easy = selection.critical_verdicts(bank, dt)
+    assert [v == "easy" for v in verdicts] == (plain | shielded).tolist() == easy.tolist()
+    verdicts, easy = selection.critical_verdicts(bank, dt, exclude_easy=False)
+    assert "easy" not in verdicts and easy.tolist() == plain.tolist()
 
 
 def test_which_drafts_pass_does_not_depend_on_how_many_are_checked_together(monkeypatch):

@@ -372,9 +372,9 @@ def build_real_road_set(out: str | os.PathLike, recordings: list, test_share: fl
 
 
 def default_set_dir() -> Path:
-    """Where the embedded default set lives: ``$SADRL_DATA/default-v5`` or ``~/.cache/sadrl/default-v5``."""
+    """Where the embedded default set lives: ``$SADRL_DATA/default-v6`` or ``~/.cache/sadrl/default-v6``."""
     base = Path(os.environ.get("SADRL_DATA", Path.home() / ".cache" / "sadrl"))
-    return base / "default-v5"
+    return base / "default-v6"
 
 
 def built_by_this_selection(folder: Path) -> bool:

@@ -34,7 +34,7 @@ MIN_REACTION = 6.5
 DRAFT_BATCH = 256
 #: Raised whenever code that decides which drafts pass changes (a generator, the env, the pilot,
 #: the shield, the search), so that sets built before are told apart (:func:`selection_fingerprint`).
-SELECTION_VERSION = 1
+SELECTION_VERSION = 2
 
 
 def selection_fingerprint() -> str:
@@ -73,7 +73,9 @@ def critical_verdicts(bank, dt: torch.Tensor, tried: torch.Tensor | None = None,
                       min_reaction: float = MIN_REACTION) -> tuple[list[str | None], torch.Tensor]:
     """Why each critical draft of ``bank`` fails the selection, or None where it passes.
 
-    A draft fails as ``easy`` when "maintain" reaches its goal (with ``exclude_easy``), as
+    A draft fails as ``easy`` when "maintain" reaches its goal, without the shield or under it
+    (with ``exclude_easy``: the "maintain" baseline, which runs under the shield, solves none of
+    the scenarios kept), as
     ``too_little_time`` when no plan that keeps the lane solves it and "maintain" collides sooner
     than ``min_reaction`` seconds after the start (a lane change would have too little time to
     count, so lane changes are not searched there), and as ``unsolvable`` when no plan of
@@ -85,12 +87,15 @@ def critical_verdicts(bank, dt: torch.Tensor, tried: torch.Tensor | None = None,
         tried: ``(S,)`` bool, the drafts to check (the others get ``"untried"``); None: all.
 
     Returns:
-        The verdicts, and ``(S,)`` bool: where "maintain" reaches the goal.
+        The verdicts, and ``(S,)`` bool: where "maintain" reaches the goal (with ``exclude_easy``:
+        without the shield or under it; else without it).
     """
     S = len(dt)
     tried = torch.ones(S, dtype=torch.bool) if tried is None else tried
     codes, ends = maintain_outcomes(bank, with_steps=True)
     easy = codes == int(Termination.GOAL_REACHED)
+    if exclude_easy:
+        easy = easy | (maintain_outcomes(bank, shielded=True) == int(Termination.GOAL_REACHED))
     early = (codes == int(Termination.COLLISION)) & (ends.double() * dt < min_reaction)
     searched = tried & ~(easy & exclude_easy)
     in_lane = torch.tensor([p.lane == 0 for p in PLANS])

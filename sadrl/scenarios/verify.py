@@ -107,14 +107,17 @@ def feasibility_problems(sc: Scenario, bounds: Bounds = Bounds(), ego_length: fl
     return problems
 
 
-def maintain_outcomes(bank: ScenarioBank, batch: int = 256, with_steps: bool = False):
+def maintain_outcomes(bank: ScenarioBank, batch: int = 256, with_steps: bool = False, shielded: bool = False):
     """Termination code of the "maintain" behaviour (keep lane, keep speed) in every scenario.
 
-    The pilot executes ``keep_lane/maintain`` without the shield, so the ego follows curved
-    lanes too. Returns ``(S,)`` long :class:`~sadrl.envs.metrics.Termination` codes, and with
-    ``with_steps`` also the ``(S,)`` steps at which the episodes ended.
+    The pilot executes ``keep_lane/maintain`` without the shield (``shielded``: under the default
+    shield, which replaces it with a safer option where it masks it, as the "maintain" baseline of
+    the evaluations runs), so the ego follows curved lanes too. Returns ``(S,)`` long
+    :class:`~sadrl.envs.metrics.Termination` codes, and with ``with_steps`` also the ``(S,)``
+    steps at which the episodes ended.
     """
-    result = evaluate(maintain_policy(), bank, batch_size=batch, shield=ShieldConfig(enabled=False))
+    shield = ShieldConfig() if shielded else ShieldConfig(enabled=False)
+    result = evaluate(maintain_policy(), bank, batch_size=batch, shield=shield)
     codes, ends = result.codes, result.steps
     if (codes == int(Termination.RUNNING)).any():
         raise RuntimeError("maintain_outcomes: an episode did not end within its horizon")
