@@ -67,6 +67,9 @@ SETTINGS = {
                                                                 "options.decide_when_lane_opens=true"],
     "defaults, accelerate 0.5 m/s^2, 3x10^6 frames": ["options.accelerations=[0.5,0.0,-3.5,-8.0]",
                                                      "collector.total_frames=3e6"],
+    "defaults, learning rate 0.002": ["optim.lr=0.002"],
+    "defaults, accelerate 0.5 m/s^2, learning rate 0.002": ["options.accelerations=[0.5,0.0,-3.5,-8.0]",
+                                                           "optim.lr=0.002"],
 }
 BASELINES = ("maintain", "random", "random-per-step", "untrained", "rule-based")
 

@@ -300,6 +300,7 @@ BEFORE_RETIMING = (" Measured before the real-road egos were read at their recor
 TABLES = {"learner": lambda: learner_table(drop=("real",), note=BEFORE_RETIMING),
           "learner-scenarios": lambda: learner_table("scenarios", ("sweep", "1 s, 256x8"), drop=("real",),
                                                      note=BEFORE_RETIMING),
+          "learner-current": lambda: learner_table("current"),
           "learner-shield": lambda: learner_table("shield"),
           "learner-cutout": lambda: learner_table("cutout", ("shield", "defaults: 1 s, 256x8, following-distance rule")), "real-road": real_road_table, "bench-a2c": a2c_bench_table, "bench-env": lambda: bench_table("env"), "default-set": default_set_table,
           "bench-stack": lambda: bench_table("stack"), "baselines": baselines_table, "bench-evaluate": evaluate_table,
