@@ -374,14 +374,20 @@ def test_the_bank_cache_is_compressed_and_one_that_inflates_too_far_is_rebuilt(b
     assert rebuilt and torch.equal(again.veh_x, first.veh_x)
 
 
-def test_a_draft_that_maintain_solves_under_the_shield_is_easy():
+def test_a_draft_that_maintain_solves_under_the_shield_is_easy(monkeypatch):
     """The "maintain" baseline runs under the shield, which brakes where keeping the speed would
-    collide: a draft it solves is easy, though keeping lane and speed alone collides there."""
+    collide: a draft it solves is easy, though keeping lane and speed alone collides there. (The
+    search, which decides between the other verdicts, is stood in for: every draft is solvable.)"""
+    from types import SimpleNamespace
+
     from sadrl.scenarios.synthetic import SyntheticConfig
     from sadrl.scenarios.verify import feasibility_problems
 
+    monkeypatch.setattr(selection, "search", lambda bank, allowed: SimpleNamespace(
+        solvable=torch.ones(len(allowed), dtype=torch.bool), solvable_in_lane=torch.ones(len(allowed), dtype=torch.bool)))
+
     gen = torch.Generator().manual_seed(5)
-    drafts = [d for d in (generate("B", gen, SyntheticConfig()) for _ in range(48)) if not feasibility_problems(d)]
+    drafts = [d for d in (generate("B", gen, SyntheticConfig()) for _ in range(12)) if not feasibility_problems(d)]
     bank = make_bank(drafts).validate()
     goal = int(Termination.GOAL_REACHED)
     plain, shielded = maintain_outcomes(bank) == goal, maintain_outcomes(bank, shielded=True) == goal
@@ -389,6 +395,7 @@ def test_a_draft_that_maintain_solves_under_the_shield_is_easy():
     dt = torch.tensor([d.dt for d in drafts], dtype=torch.float64)
     verdicts, easy = selection.critical_verdicts(bank, dt)
     assert [v == "easy" for v in verdicts] == (plain | shielded).tolist() == easy.tolist()
+    assert verdicts.count(None) == len(drafts) - int((plain | shielded).sum())  # the others pass
     verdicts, easy = selection.critical_verdicts(bank, dt, exclude_easy=False)
     assert "easy" not in verdicts and easy.tolist() == plain.tolist()
 

@@ -137,7 +137,8 @@ def test_a_resumed_run_continues_the_stream(tmp_path):
 
 @pytest.mark.parametrize("override, message", [
     ("scenarios.stream_workers=-1", "config: scenarios.stream_workers must be >= 0, got -1"),
-    ("scenarios.stream_workers=1.5", "config: scenarios.stream_workers must be a whole number, got 1.5"),
+    pytest.param("scenarios.stream_workers=1.5", "config: scenarios.stream_workers must be a whole number, got 1.5",
+                 marks=pytest.mark.slow),  # the same kind of error as the case before, in a subprocess of its own
     ("scenarios.test_source=/nonexistent/set", "/nonexistent/set is not a scenario set folder"),
 ])
 def test_bad_stream_settings_end_with_one_line(tmp_path, override, message):
