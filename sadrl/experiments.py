@@ -72,7 +72,8 @@ def _set_folder(name: str, spec: dict) -> Path:
         return folder
     folder = default_set_dir().parent / "experiments" / name
     if "from" in spec:
-        recordings = commonroad_files(Path(spec["from"]).expanduser()) if Path(spec["from"]).expanduser().is_dir() else []
+        source = Path(spec["from"]).expanduser()
+        recordings = commonroad_files(source) if source.is_dir() else []
         if not recordings:
             raise ValueError(f"sets.{name}.from: {spec['from']} holds no CommonRoad recordings")
         if not (folder / "manifest.json").exists():

@@ -87,6 +87,7 @@ def main() -> None:
     import torch
 
     from sadrl.bench import cold_and_warm, machine_info
+    from sadrl.io import atomic_write_json
 
     info = machine_info("cpu")
     info["command"] = " ".join(["python", "scripts/bench_bare_loop.py", *sys.argv[1:]])
@@ -116,8 +117,7 @@ def main() -> None:
     print(f"load average before {info['load_average_before']}, after {info['load_average_after']}; "
           f"threads {torch.get_num_threads()}")
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps({"machine": info, "bare": bare_run, "trainer": trainer}, indent=2) + "\n")
+        atomic_write_json(args.json, {"machine": info, "bare": bare_run, "trainer": trainer})
         print(f"wrote {args.json}")
 
 

@@ -93,6 +93,7 @@ def main() -> None:
     args = parser.parse_args()
 
     from sadrl.bench import machine_info
+    from sadrl.io import atomic_write_json
 
     info = machine_info("cpu")
     info["command"] = " ".join(["python", "scripts/bench_build.py", *sys.argv[1:]])
@@ -112,8 +113,7 @@ def main() -> None:
     info["load_average_after"] = os.getloadavg()
     print(f"load average before {info['load_average_before']}, after {info['load_average_after']}")
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps({"machine": info, "builds": runs, "phases": profile}, indent=2) + "\n")
+        atomic_write_json(args.json, {"machine": info, "builds": runs, "phases": profile})
         print(f"wrote {args.json}")
 
 

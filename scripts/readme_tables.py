@@ -171,7 +171,8 @@ def default_set_table() -> str:
                          f"| {st['unsolvable']} | {st['too_little_time']} | {100 * st['maintain_goal_share_of_feasible']:.0f} % |")
     lines.append("")
     lines.append(f"Seed {m['seed']}; easy scenarios excluded: {m['exclude_easy']} (naturalistic ones are kept); "
-                 "\"maintain goal share\" is over the feasible drafts.")
+                 "\"easy\" and \"maintain goal share\" (over the feasible drafts) count the drafts that \"maintain\" solves, "
+                 "alone or under the shield for the critical types, alone for naturalistic traffic.")
     return "\n".join(lines)
 
 
