@@ -46,12 +46,12 @@ def _share(text: str) -> float:
 
 
 def _device(text: str) -> str:
-    import torch
+    from sadrl.devices import available_device
 
     try:
-        torch.device(text)
-    except RuntimeError:
-        raise argparse.ArgumentTypeError(f"not a torch device: {text!r} (e.g. cpu, cuda, cuda:1)") from None
+        available_device(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
     return text
 
 
@@ -229,7 +229,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     banks, kinds = load_splits(args.sets, args.split)
     try:
         rows = evaluate_sets(args.policies, banks, kinds=kinds, batch_size=args.batch,
-                             config=HighwayConfig(compile=args.compile))
+                             config=HighwayConfig(compile=args.compile), device=args.device)
     except RuntimeError as e:  # a checkpoint that does not fit its config (load_state_dict)
         raise UserError(f"evaluate: {e}") from e
     print(markdown_table(rows), end="")
@@ -317,6 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--batch", type=_POSITIVE, default=4096, help="sub-envs run at once, rows of policies x scenarios")
     ev.add_argument("--threads", type=_POSITIVE, default=1, help="torch threads (default 1: more rarely pay here)")
     ev.add_argument("--compile", action="store_true", help="compile the step (takes minutes; pays for large sets only)")
+    ev.add_argument("--device", type=_device, default="cpu", help="torch device, e.g. cpu or cuda")
     ev.set_defaults(func=_evaluate)
     exp = sub.add_parser("experiment", help="run (or continue) one of the paper's experiments, configs/experiments/NAME.yaml")
     exp.add_argument("name", help="overfitting, generalisation, seeds, ablation_no_hierarchy, no_synthetic, or a .yaml")

@@ -66,19 +66,21 @@ def checkpoint_policy(path: str, bank: ScenarioBank) -> tuple[TensorDictModuleBa
     state = load_checkpoint(path)
     config = yaml.safe_load(state["config"])
     network = config["network"]
+    safety = bool(network.get("safety_features", False))
     if not config.get("hierarchy", True):
         from sadrl.envs.highway import HighwayEnv
 
-        actor = make_continuous_actor(HighwayEnv(bank, batch_size=1), tuple(network["hidden"]))
+        actor = make_continuous_actor(HighwayEnv(bank, batch_size=1), tuple(network["hidden"]), safety_features=safety)
         actor.load_state_dict(state["actor"])
         return actor, False
     env, _ = make_env(bank, batch_size=1)
     if "qnet" in state:  # DQN, QR-DQN: greedy over the allowed options
         quantiles = int(network.get("quantiles", 1)) if state.get("algo") == "qrdqn" else 1
-        policy = make_q_network(env, tuple(network["hidden"]), num_outputs_per_option=quantiles)
+        policy = make_q_network(env, tuple(network["hidden"]), num_outputs_per_option=quantiles,
+                                safety_features=safety)
         policy.load_state_dict(state["qnet"])
     else:
-        policy = make_option_actor(env, tuple(network["hidden"]))
+        policy = make_option_actor(env, tuple(network["hidden"]), safety_features=safety)
         policy.load_state_dict(state["actor"])
     # It decides as it was trained to (checkpoints from before options held decided at every step),
     # with the options and the shield it was trained with.
@@ -114,7 +116,7 @@ def load_splits(folders: list[str], split: str) -> tuple[dict[str, ScenarioBank]
 
 def evaluate_sets(policies: list[str], banks: dict[str, ScenarioBank], stream=STDERR,
                   kinds: dict[str, list[str]] | None = None, batch_size: int = 4096,
-                  config: HighwayConfig | None = None) -> list[dict]:
+                  config: HighwayConfig | None = None, device: torch.device | str | None = None) -> list[dict]:
     """One row per policy and set (per kind of scenario, where ``kinds`` gives them): scenarios, G in
     percent and the share of every reason.
 
@@ -124,7 +126,8 @@ def evaluate_sets(policies: list[str], banks: dict[str, ScenarioBank], stream=ST
     continuous-control checkpoint runs alone.
     ``kinds[name]``, where given, is the kind of each scenario of ``banks[name]`` in order (as
     :func:`~sadrl.scenarios.cache.split_kinds` lists them): its rows are named ``name/kind``.
-    ``config`` is the environment's (e.g. ``HighwayConfig(compile=True)``).
+    ``config`` is the environment's (e.g. ``HighwayConfig(compile=True)``); everything runs on
+    ``device`` (default: CPU), the policies moved there.
     A progress bar of the episodes run goes to ``stream`` (None: none; see :func:`sadrl.io.progress_bar`).
     """
     kinds = kinds or {}
@@ -133,6 +136,8 @@ def evaluate_sets(policies: list[str], banks: dict[str, ScenarioBank], stream=ST
     with progress_bar(total, "evaluating", stream, unit="episode") as bar:
         for name, bank in banks.items():
             loaded = {spec: load_policy(spec, bank) for spec in policies}
+            if device is not None:
+                loaded = {spec: (policy.to(device), options) for spec, (policy, options) in loaded.items()}
             groups: dict[tuple, list[str]] = {}  # policies that run on the same options and shield run together
             for spec in (spec for spec in policies if loaded[spec][1]):
                 policy = loaded[spec][0]
@@ -142,12 +147,12 @@ def evaluate_sets(policies: list[str], banks: dict[str, ScenarioBank], stream=ST
                 bar.set_postfix_str(f"{', '.join(specs)} on {name}", refresh=False)
                 together = evaluate_policies([loaded[spec][0] for spec in specs], bank, batch_size=batch_size,
                                              config=config, options=option_config, shield=shield_config,
-                                             progress=bar.update)
+                                             device=device, progress=bar.update)
                 results.update({(spec, name): r for spec, r in zip(specs, together)})
             for spec in (spec for spec in policies if not loaded[spec][1]):
                 bar.set_postfix_str(f"{spec} on {name}", refresh=False)
                 results[spec, name] = evaluate(loaded[spec][0], bank, hierarchical=False, config=config,
-                                               progress=bar.update)
+                                               device=device, progress=bar.update)
     rows = []
     for spec in policies:
         for name in banks:

@@ -1,6 +1,6 @@
 """A2C end to end (collect, loss, update): sadrl's TorchRL trainer beside Stable-Baselines3's A2C.
 
-    python scripts/bench_a2c.py [--frames 1000000] [--threads 2] [--sb3-frames 20000]
+    python scripts/bench_a2c.py [--frames 1000000] [--threads 2] [--sb3-frames 20000] [--device cuda]
                                 [--json results/bench/a2c-cpu.json]
 
 Both train on the embedded default set's train split. sadrl: ``python -m sadrl.trainers.a2c`` with
@@ -32,7 +32,7 @@ SETTINGS = {
 }
 
 
-def bench_sadrl(label: str, overrides: list[str], frames: int, threads: int) -> dict:
+def bench_sadrl(label: str, overrides: list[str], frames: int, threads: int, device: str = "cpu") -> dict:
     """One setting of ``python -m sadrl.trainers.a2c``: wall clock of the whole command, from start to
     exit (a subprocess: imports, set loading, compilation included), with an empty torch compile
     cache (cold) and again with the cache it left (warm, :func:`sadrl.bench.cold_and_warm`), and
@@ -44,7 +44,7 @@ def bench_sadrl(label: str, overrides: list[str], frames: int, threads: int) -> 
 
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, "-m", "sadrl.trainers.a2c", *overrides, f"collector.total_frames={frames}",
-               f"threads={threads}", "logger.backend=csv", f"logger.dir={tmp}/runs", f"eval.interval_frames={10 * frames}",
+               f"threads={threads}", f"device={device}", "logger.backend=csv", f"logger.dir={tmp}/runs", f"eval.interval_frames={10 * frames}",
                f"checkpoint.interval_frames={10 * frames}", f"checkpoint.path={tmp}/a2c.pt", f"hydra.run.dir={tmp}/hydra"]
         wall, warm, _ = cold_and_warm(cmd, ROOT)
         log = max(Path(tmp, "runs").rglob("time/frames_per_s_recent.csv"), key=lambda f: f.stat().st_mtime)
@@ -89,18 +89,19 @@ def main() -> int:
     parser.add_argument("--frames", type=int, default=1_000_000)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--sb3-frames", type=int, default=20_000)
+    parser.add_argument("--device", default="cpu", help="where the trainer runs, e.g. cuda (SB3 stays on the CPU)")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
     import torch
 
     from sadrl.bench import machine_info
 
-    rows = [bench_sadrl(label, overrides, args.frames, args.threads) for label, overrides in SETTINGS.items()]
+    rows = [bench_sadrl(label, overrides, args.frames, args.threads, args.device) for label, overrides in SETTINGS.items()]
     sb3 = bench_sb3(args.sb3_frames, args.threads)
     if sb3:
         rows.append(sb3)
     torch.set_num_threads(args.threads)
-    info = machine_info("cpu")
+    info = machine_info(args.device)
     info["command"] = " ".join(["python", "scripts/bench_a2c.py"] + sys.argv[1:])
     for row in rows:
         print(f"{row['stack']:<58} envs {row['envs']:>5}  {row['frames_per_s']:>10,.0f} frames/s (steady)  "

@@ -1,6 +1,6 @@
 """The A2C trainer against a bare TorchRL loop over the same env, policy and batch.
 
-    python scripts/bench_bare_loop.py [--frames 3e5] [--json results/bench/bare-loop-cpu.json]
+    python scripts/bench_bare_loop.py [--frames 3e5] [--device cuda] [--json results/bench/bare-loop-cpu.json]
 
 Both run in fresh processes, each timed from start to exit: ``python -m sadrl.trainers.a2c`` at
 its defaults (``collector.total_frames=FRAMES``, no logger, no test evaluation before the end),
@@ -32,7 +32,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
-def bare(frames: int) -> dict:
+def bare(frames: int, device: str = "cpu") -> dict:
     """The bare loop in this process; its figures."""
     import torch
     from torchrl.objectives import A2CLoss
@@ -44,7 +44,8 @@ def bare(frames: int) -> dict:
     from sadrl.trainers.config import A2CConfig
     from sadrl.trainers.setup import make_collector, scenario_banks, start, train_env
 
-    cfg = typed(compose_config("a2c", [f"collector.total_frames={frames}", "logger.backend=none"]), A2CConfig)
+    cfg = typed(compose_config("a2c", [f"collector.total_frames={frames}", "logger.backend=none", f"device={device}"]),
+                A2CConfig)
     start(cfg)
     train_bank, _ = scenario_banks(cfg.scenarios)
     env, pilot = train_env(cfg, train_bank, None)
@@ -76,12 +77,13 @@ def bare(frames: int) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=float, default=3e5)
+    parser.add_argument("--device", default="cpu", help="where both run, e.g. cuda")
     parser.add_argument("--json", default=None, help="also write the figures to this JSON file")
     parser.add_argument("--bare-only", action="store_true", help=argparse.SUPPRESS)  # the child process
     args = parser.parse_args()
     frames = int(args.frames)
     if args.bare_only:
-        print(json.dumps(bare(frames)))
+        print(json.dumps(bare(frames, args.device)))
         return
 
     import torch
@@ -89,12 +91,13 @@ def main() -> None:
     from sadrl.bench import cold_and_warm, machine_info
     from sadrl.io import atomic_write_json
 
-    info = machine_info("cpu")
+    info = machine_info(args.device)
     info["command"] = " ".join(["python", "scripts/bench_bare_loop.py", *sys.argv[1:]])
     info["load_average_before"] = os.getloadavg()
     print(f"machine: {info}", flush=True)
     env = {**os.environ, "PYTHONPATH": str(ROOT), "WANDB_MODE": "offline"}
-    cold, warm, out = cold_and_warm([sys.executable, __file__, "--frames", str(frames), "--bare-only"], ROOT, env)
+    cold, warm, out = cold_and_warm([sys.executable, __file__, "--frames", str(frames), "--device", args.device,
+                                     "--bare-only"], ROOT, env)
     bare_run = {"command": f"bare loop ({Path(__file__).name} --bare-only)", "wall_s": cold, "wall_warm_s": warm,
                 **json.loads(out.strip().splitlines()[-1])}
     print(f"bare loop: {bare_run['frames']:,} frames, {cold:.1f} s start to exit cold, {warm:.1f} s warm, "
@@ -104,7 +107,8 @@ def main() -> None:
                "from sadrl.trainers.compose import compose_config; "
                "log = a2c.main(compose_config('a2c', sys.argv[1:])); "
                "print(json.dumps({k: float(v) for k, v in log.items() if k.startswith(('time/', 'frames'))}))",
-               f"collector.total_frames={frames}", "logger.backend=none", f"eval.interval_frames={frames}",
+               f"collector.total_frames={frames}", f"device={args.device}", "logger.backend=none",
+               f"eval.interval_frames={frames}",
                f"checkpoint.interval_frames={frames}", f"checkpoint.path={tmp}/a2c.pt"]
         cold, warm, out = cold_and_warm(cmd, ROOT, env)
     last = json.loads(out.strip().splitlines()[-1])

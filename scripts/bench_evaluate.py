@@ -1,6 +1,6 @@
 """``sadrl evaluate`` end to end, and the env-steps/s of its stepping loop.
 
-    python scripts/bench_evaluate.py [--repeats 3] [--rows 4096] [--tree ../other-checkout]
+    python scripts/bench_evaluate.py [--repeats 3] [--rows 4096] [--tree ../other-checkout] [--device cuda]
                                      [--json results/bench/evaluate-cpu.json]
 
 The command ``sadrl evaluate maintain random rule-based --sets default`` (the embedded default
@@ -17,7 +17,6 @@ building its env. Prints the machine, the command and the load average; not a te
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import subprocess
@@ -32,22 +31,24 @@ sys.path.insert(0, str(ROOT))
 POLICIES = ["maintain", "random", "rule-based"]
 
 
-def command_wall(tree: Path, repeats: int) -> dict:
+def command_wall(tree: Path, repeats: int, device: str = "cpu") -> dict:
     """Median wall clock of the command run from ``tree``, start to exit, after an untimed run."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
+    on = [] if device == "cpu" else ["--device", device]  # older checkouts ran on the CPU only
     with tempfile.TemporaryDirectory() as out:
-        cmd = [sys.executable, "-m", "sadrl", "evaluate", *POLICIES, "--sets", "default", "--out", f"{out}/evaluation"]
+        cmd = [sys.executable, "-m", "sadrl", "evaluate", *POLICIES, "--sets", "default", *on,
+               "--out", f"{out}/evaluation"]
         times = []
         for k in range(repeats + 1):
             t0 = time.perf_counter()
             subprocess.run(cmd, cwd=tree, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             if k:  # the first run builds what is missing
                 times.append(time.perf_counter() - t0)
-    return {"command": f"python -m sadrl evaluate {' '.join(POLICIES)} --sets default", "tree": str(tree),
+    return {"command": " ".join(["python -m sadrl evaluate", *POLICIES, "--sets default", *on]), "tree": str(tree),
             "repeats": repeats, "wall_s": statistics.median(times), "wall_s_all": times}
 
 
-def stepping_rate(target_rows: int | None, repeats: int) -> dict:
+def stepping_rate(target_rows: int | None, repeats: int, device: str = "cpu") -> dict:
     """Env-steps/s of :func:`evaluate_policies` with the three policies on the test split (``target_rows``
     None) or on its scenarios repeated to about ``target_rows`` rows."""
     import torch
@@ -58,19 +59,19 @@ def stepping_rate(target_rows: int | None, repeats: int) -> dict:
     from sadrl.scenarios.building import ensure_default_set
     from sadrl.scenarios.cache import load_set
 
-    bank = load_set(ensure_default_set(), "test")
+    bank = load_set(ensure_default_set(), "test").to(device)
     copies = 1 if target_rows is None else max(1, target_rows // (len(POLICIES) * bank.batch_size[0]))
     bank = bank[torch.arange(bank.batch_size[0]).repeat(copies)] if copies > 1 else bank  # a larger set
-    policies = [load_policy(spec, bank)[0] for spec in POLICIES]
+    policies = [load_policy(spec, bank)[0].to(device) for spec in POLICIES]
     rows = len(policies) * bank.batch_size[0]
     limit = int(bank.horizon.max()) + 1
     runs = []
     for k in range(repeats + 1):
         t0 = time.perf_counter()
-        make_env(bank, batch_size=rows)
+        make_env(bank, batch_size=rows, device=device)
         build = time.perf_counter() - t0
         t0 = time.perf_counter()
-        results = evaluate_policies(policies, bank, batch_size=rows)
+        results = evaluate_policies(policies, bank, batch_size=rows, device=device)
         wall = time.perf_counter() - t0
         steps = max(int(r.steps.max()) if bool((r.codes != 0).all()) else limit for r in results)
         if k:  # the first call warms up
@@ -85,6 +86,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3, help="timed runs of each measurement (median)")
     parser.add_argument("--rows", type=int, default=4096, help="rows of the larger stepping measurement")
     parser.add_argument("--tree", type=Path, default=ROOT, help="checkout whose command is timed (default: this one)")
+    parser.add_argument("--device", default="cpu", help="where the command and the stepping run, e.g. cuda")
     parser.add_argument("--json", default=None, help="also write the figures to this JSON file")
     args = parser.parse_args()
 
@@ -93,25 +95,26 @@ def main() -> None:
     from sadrl.bench import machine_info
 
     torch.set_num_threads(1)  # as sadrl evaluate runs by default
-    info = machine_info("cpu")
+    info = machine_info(args.device)
     info["command"] = " ".join(["python", "scripts/bench_evaluate.py", *sys.argv[1:]])
     info["load_average_before"] = os.getloadavg()
     print(f"machine: {info}")
-    out = {"machine": info, "command": command_wall(args.tree.resolve(), args.repeats)}
+    out = {"machine": info, "command": command_wall(args.tree.resolve(), args.repeats, args.device)}
     print(f"{out['command']['command']} ({out['command']['tree']}): {out['command']['wall_s']:.2f} s wall, "
           f"median of {args.repeats}")
     if args.tree.resolve() == ROOT:
         out["stepping"] = []
         for target in (None, args.rows):
-            rate = stepping_rate(target, args.repeats)
+            rate = stepping_rate(target, args.repeats, args.device)
             out["stepping"].append(rate)
             print(f"stepping: {rate['rows']} rows x {rate['steps']} steps, {rate['env_steps_per_s']:,.0f} env-steps/s "
                   f"({rate['wall_s']:.2f} s, env build {rate['env_build_s']:.2f} s)")
     info["load_average_after"] = os.getloadavg()
     print(f"load average before {info['load_average_before']}, after {info['load_average_after']}")
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(out, indent=2) + "\n")
+        from sadrl.io import atomic_write_json
+
+        atomic_write_json(args.json, out)
         print(f"wrote {args.json}")
 
 

@@ -1,7 +1,9 @@
 """Evaluation of several policies in one batch: each gets what it gets alone; the report per kind."""
 
+import pytest
 import torch
 
+from .conftest import devices
 from sadrl.envs import road
 from sadrl.evaluate import evaluate, evaluate_policies
 from sadrl.evaluation_report import evaluate_sets
@@ -83,3 +85,23 @@ def test_a_policy_trained_with_another_shield_is_evaluated_with_its_own():
     bare = evaluate(maintain_policy(), bank, shield=ShieldConfig(enabled=False)).shares
     assert shielded != bare  # the lead brakes: the shield makes a difference
     assert {k: rows[0][k] for k in shielded} == shielded and {k: rows[1][k] for k in bare} == bare
+
+
+@pytest.mark.parametrize("device", devices())
+def test_the_report_runs_on_the_device_it_is_given(device):
+    bank = random_traffic_bank(4, horizon=30, seed=9)
+    policies = ["maintain", "rule-based", "random"]
+    on_device = evaluate_sets(policies, {"set": bank}, stream=None, device=device)
+    on_cpu = evaluate_sets(policies, {"set": bank}, stream=None)
+    # The deterministic policies end every episode as on the CPU; every row counts the 4 scenarios.
+    assert on_device[:2] == on_cpu[:2] and all(r["scenarios"] == 4 for r in on_device)
+
+
+def test_sadrl_evaluate_takes_a_device_and_refuses_a_bad_one(capsys):
+    from sadrl.cli import main
+
+    assert main(["evaluate", "maintain", "--device", "tpu:x"]) == 2
+    assert "not a torch device: 'tpu:x'" in capsys.readouterr().err
+    if not torch.cuda.is_available():  # one line, not a traceback from the first CUDA call
+        assert main(["evaluate", "maintain", "--device", "cuda"]) == 2
+        assert capsys.readouterr().err.count("\n") == 1

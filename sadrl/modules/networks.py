@@ -2,7 +2,10 @@
 
 Every network reads every ``("observation", ...)`` entry, flattened and concatenated into
 ``"features"`` by :class:`ObservationFlattener` (like Stable-Baselines3's MultiInputPolicy),
-and is built from an environment's specs, so that it fits any bank.
+and is built from an environment's specs, so that it fits any bank. With ``safety_features``
+the features also hold :func:`safety_features` of the neighbours (inverse time to collision,
+the deceleration that closing needs, the time gap), computed from the observation by
+:class:`SafetyFeatures`: what the rule-based driver and the shield read from it.
 """
 
 from __future__ import annotations
@@ -12,13 +15,14 @@ from typing import Sequence
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictModuleBase, TensorDictSequential
-from torch import nn
+from torch import Tensor, nn
 from torchrl.data import Categorical
 from torchrl.modules import MLP, MaskedCategorical, ProbabilisticActor, QValueModule, TanhNormal, ValueOperator
 
+from sadrl.envs import observation as ob
 from sadrl.modules.options import NUM_OPTIONS
 
-__all__ = ["ObservationFlattener", "make_option_actor", "make_value_network", "make_q_network",
+__all__ = ["ObservationFlattener", "SafetyFeatures", "safety_features", "make_option_actor", "make_value_network", "make_q_network",
            "make_continuous_actor", "option_spec"]
 
 
@@ -63,70 +67,145 @@ class ObservationFlattener(TensorDictModuleBase):
         return tensordict.set(self.out_keys[0], torch.cat(parts, dim=-1))
 
 
+#: Columns of :func:`safety_features`, per neighbour slot.
+SAFETY_FEATURES = ("inverse_ttc", "needed_decel", "time_gap")
+_MAX_INVERSE_TTC = 2.0  # [1/s]: a time to collision of 0.5 s or less
+_MAX_NEEDED_DECEL = 20.0  # [m/s^2]
+_STOP_GAP = 2.0  # [m]: the gap that closing must leave
+_MAX_TIME_GAP = 10.0  # [s]
+
+
+def safety_features(ego: Tensor, neighbors: Tensor, sensor_range: float) -> Tensor:
+    """How urgent each neighbour is, from the observation: ``(..., 6, 3)`` float.
+
+    For a lead (``left_lead``, ``lead``, ``right_lead``) the closing speed is the ego's speed
+    minus the lead's, for a follower the follower's minus the ego's. Per slot, in this order:
+
+    - ``inverse_ttc``: closing speed / gap [1/s] (0 when not closing), at most 2, halved (0..1);
+    - ``needed_decel``: closing^2 / (2 (gap - 2 m)) [m/s^2], the constant deceleration that ends
+      the closing 2 m short of the other vehicle (0 when not closing), at most 20, over
+      :data:`~sadrl.envs.observation.ACCEL_SCALE`;
+    - ``time_gap``: gap / the speed of the rear vehicle of the pair [s], at most 10, over
+      :data:`~sadrl.envs.observation.TIME_SCALE`.
+
+    An empty slot reads 0, 0, 1 (nothing closing, the longest time gap).
+
+    Args:
+        ego: ``(..., 12)`` ``("observation", "ego")``.
+        neighbors: ``(..., 6, 4)`` ``("observation", "neighbors")``.
+        sensor_range: the environment's sensor range [m] (the gap's scale).
+    """
+    v = ob.decode_ego(ego).speed[..., None]
+    nb = ob.decode_neighbors(neighbors, sensor_range)
+    follower = torch.tensor([s.endswith("follower") for s in ob.NEIGHBOR_SLOTS], device=ego.device)
+    closing = torch.where(follower, nb.relative_speed, -nb.relative_speed).clamp_min(0.0)
+    gap = nb.gap.clamp_min(0.0)
+    inverse_ttc = (closing / gap.clamp_min(0.1)).clamp_max(_MAX_INVERSE_TTC) / _MAX_INVERSE_TTC
+    needed = (closing * closing / (2 * (gap - _STOP_GAP).clamp_min(0.5))).clamp_max(_MAX_NEEDED_DECEL)
+    rear_speed = torch.where(follower, v + nb.relative_speed, v).clamp_min(0.1)
+    time_gap = (gap / rear_speed).clamp_max(_MAX_TIME_GAP) / ob.TIME_SCALE
+    out = torch.stack((inverse_ttc, needed / ob.ACCEL_SCALE, time_gap), dim=-1)
+    empty = torch.tensor([0.0, 0.0, 1.0], dtype=out.dtype, device=out.device)
+    return torch.where(nb.present[..., None], out, empty)
+
+
+class SafetyFeatures(TensorDictModuleBase):
+    """:func:`safety_features` of the observation, flattened to ``(..., 18)`` under ``out_key``.
+
+    Args:
+        sensor_range: the environment's sensor range [m].
+    """
+
+    def __init__(self, sensor_range: float, out_key: str = "safety_features"):
+        super().__init__()
+        self.sensor_range = float(sensor_range)
+        self.in_keys, self.out_keys = [("observation", "ego"), ("observation", "neighbors")], [out_key]
+
+    num_features = len(ob.NEIGHBOR_SLOTS) * len(SAFETY_FEATURES)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        f = safety_features(tensordict.get(self.in_keys[0]), tensordict.get(self.in_keys[1]), self.sensor_range)
+        return tensordict.set(self.out_keys[0], f.flatten(-2))
+
+
+def _encoder(env, safety: bool) -> tuple[TensorDictSequential, int]:
+    """The modules that write ``"features"`` and how many there are."""
+    flat = ObservationFlattener.from_env(env)
+    if not safety:
+        return TensorDictSequential(flat), flat.num_features
+    base = getattr(env, "base_env", env)
+    derived = SafetyFeatures(base.config.sensor_range)
+    flat = ObservationFlattener([*flat.in_keys, derived.out_keys[0]], [*flat.shapes, (derived.num_features,)])
+    return TensorDictSequential(derived, flat), flat.num_features
+
+
 def _mlp(num_in: int, num_out: int, hidden: Sequence[int], activation=nn.Tanh) -> MLP:
     return MLP(in_features=num_in, out_features=num_out, num_cells=list(hidden), activation_class=activation)
 
 
 def make_option_actor(env, hidden: Sequence[int] = (64, 64), mask_key: str = "action_mask",
-                      option_key: str = "option") -> ProbabilisticActor:
+                      option_key: str = "option", safety_features: bool = False) -> ProbabilisticActor:
     """The high-level actor: ``MaskedCategorical`` over the twelve options from an MLP.
 
     Writes ``option_key`` and its ``"action_log_prob"``; samples only options the
     ``mask_key`` entry allows (the shield's mask). Its deterministic mode is the most likely
-    allowed option.
+    allowed option. ``safety_features``: the MLP also reads :class:`SafetyFeatures`.
     """
-    flat = ObservationFlattener.from_env(env)
-    logits = TensorDictModule(_mlp(flat.num_features, NUM_OPTIONS, hidden), in_keys=["features"], out_keys=["logits"])
+    features, n = _encoder(env, safety_features)
+    logits = TensorDictModule(_mlp(n, NUM_OPTIONS, hidden), in_keys=["features"], out_keys=["logits"])
     return ProbabilisticActor(
-        TensorDictSequential(flat, logits), in_keys={"logits": "logits", "mask": mask_key}, out_keys=[option_key],
+        TensorDictSequential(features, logits), in_keys={"logits": "logits", "mask": mask_key}, out_keys=[option_key],
         distribution_class=MaskedCategorical, return_log_prob=True, spec=option_spec(env.device),
     )
 
 
-def make_value_network(env, hidden: Sequence[int] = (64, 64)) -> TensorDictSequential:
+def make_value_network(env, hidden: Sequence[int] = (64, 64), safety_features: bool = False) -> TensorDictSequential:
     """State-value network for actor-critic losses: writes ``"state_value"``."""
-    flat = ObservationFlattener.from_env(env)
-    return TensorDictSequential(flat, ValueOperator(_mlp(flat.num_features, 1, hidden), in_keys=["features"]))
+    features, n = _encoder(env, safety_features)
+    return TensorDictSequential(features, ValueOperator(_mlp(n, 1, hidden), in_keys=["features"]))
 
 
 def make_q_network(env, hidden: Sequence[int] = (64, 64), mask_key: str = "action_mask",
-                   option_key: str = "option", num_outputs_per_option: int = 1) -> TensorDictSequential:
+                   option_key: str = "option", num_outputs_per_option: int = 1,
+                   safety_features: bool = False) -> TensorDictSequential:
     """Q-network head over the options for value-based losses (DQN).
 
     Writes ``"action_value"`` ``(..., 12)`` and the greedy allowed ``option_key`` with its
     ``"chosen_action_value"``. With ``num_outputs_per_option > 1`` the MLP's output is
     ``(..., num_outputs_per_option * 12)`` under ``"quantiles"`` instead, for distributional
-    losses (QR-DQN), and the greedy option uses their mean.
+    losses (QR-DQN), and the greedy option uses their mean. ``safety_features``: the MLP also
+    reads :class:`SafetyFeatures`.
     """
-    flat = ObservationFlattener.from_env(env)
+    features, num_in = _encoder(env, safety_features)
     n = int(num_outputs_per_option)
-    mlp = _mlp(flat.num_features, NUM_OPTIONS * n, hidden, activation=nn.ReLU)
+    mlp = _mlp(num_in, NUM_OPTIONS * n, hidden, activation=nn.ReLU)
     if n == 1:
         head = TensorDictModule(mlp, in_keys=["features"], out_keys=["action_value"])
-        return TensorDictSequential(flat, head, QValueModule(
+        return TensorDictSequential(features, head, QValueModule(
             action_space="categorical", action_mask_key=mask_key, spec=option_spec(env.device),
             out_keys=[option_key, "action_value", "chosen_action_value"]))
     quantiles = TensorDictModule(nn.Sequential(mlp, nn.Unflatten(-1, (n, NUM_OPTIONS))), in_keys=["features"],
                                  out_keys=["quantiles"])
     mean = TensorDictModule(lambda q: q.mean(-2), in_keys=["quantiles"], out_keys=["action_value"])
-    return TensorDictSequential(flat, quantiles, mean, QValueModule(
+    return TensorDictSequential(features, quantiles, mean, QValueModule(
         action_space="categorical", action_mask_key=mask_key, spec=option_spec(env.device),
         out_keys=[option_key, "action_value", "chosen_action_value"]))
 
 
-def make_continuous_actor(env, hidden: Sequence[int] = (64, 64)) -> ProbabilisticActor:
+def make_continuous_actor(env, hidden: Sequence[int] = (64, 64), safety_features: bool = False) -> ProbabilisticActor:
     """The no-hierarchy ablation's actor: a ``TanhNormal`` over the control within its bounds.
 
     Writes ``"action"`` ``[steering velocity, acceleration]`` and its log-probability; use it
-    on a plain :class:`~sadrl.envs.HighwayEnv` (no pilot, no shield).
+    on a plain :class:`~sadrl.envs.HighwayEnv` (no pilot, no shield). ``safety_features``: the
+    MLP also reads :class:`SafetyFeatures`.
     """
-    flat = ObservationFlattener.from_env(env)
+    features, n = _encoder(env, safety_features)
     spec = env.action_spec
     low, high = spec.space.low.reshape(-1, 2)[0], spec.space.high.reshape(-1, 2)[0]
-    net = nn.Sequential(_mlp(flat.num_features, 4, hidden), NormalParamExtractor())
+    net = nn.Sequential(_mlp(n, 4, hidden), NormalParamExtractor())
     params = TensorDictModule(net, in_keys=["features"], out_keys=["loc", "scale"])
     return ProbabilisticActor(
-        TensorDictSequential(flat, params), in_keys=["loc", "scale"], out_keys=["action"],
+        TensorDictSequential(features, params), in_keys=["loc", "scale"], out_keys=["action"],
         distribution_class=TanhNormal, distribution_kwargs={"low": low, "high": high}, return_log_prob=True,
         spec=env.action_spec_unbatched if hasattr(env, "action_spec_unbatched") else None,
     )

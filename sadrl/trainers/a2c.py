@@ -42,8 +42,8 @@ def main(cfg: DictConfig | A2CConfig) -> dict:
 
     # The actor (options, or without the hierarchy steering rate and acceleration) and the critic.
     make_actor = make_option_actor if cfg.hierarchy else make_continuous_actor
-    actor = make_actor(env, cfg.network.hidden).to(env.device)
-    critic = make_value_network(env, cfg.network.hidden).to(env.device)
+    actor = make_actor(env, cfg.network.hidden, safety_features=cfg.network.safety_features).to(env.device)
+    critic = make_value_network(env, cfg.network.hidden, safety_features=cfg.network.safety_features).to(env.device)
 
     # The loss and the optimiser, where a checkpoint left them.
     loss = A2CLoss(actor, critic, entropy_coeff=cfg.loss.entropy_coeff, critic_coeff=cfg.loss.critic_coeff)

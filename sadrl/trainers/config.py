@@ -148,9 +148,13 @@ class NetworkConfig:
 
     Attributes:
         hidden: the MLPs' hidden layer widths.
+        safety_features: the networks also read the neighbours' inverse time to collision,
+            needed deceleration and time gap (:func:`sadrl.modules.networks.safety_features`),
+            beside the observation.
     """
 
     hidden: tuple[int, ...] = (64, 64)
+    safety_features: bool = False
 
     def __post_init__(self):
         if not all(isinstance(w, int) and w >= 1 for w in self.hidden):

@@ -48,7 +48,7 @@ def main(cfg: DictConfig | DQNConfig) -> dict:
     env, pilot = train_env(cfg, train_bank, resume)
 
     # The Q-network and its explorer, epsilon-greedy over the allowed options.
-    qnet = make_q_network(env, cfg.network.hidden).to(env.device)
+    qnet = make_q_network(env, cfg.network.hidden, safety_features=cfg.network.safety_features).to(env.device)
     explore = EGreedyModule(option_spec(env.device), eps_init=cfg.explore.eps_init, eps_end=cfg.explore.eps_end,
                             annealing_num_steps=cfg.explore.annealing_frames, action_key="option",
                             action_mask_key="action_mask")

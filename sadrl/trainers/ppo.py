@@ -43,8 +43,8 @@ def main(cfg: DictConfig | PPOConfig) -> dict:
 
     # The actor (options, or without the hierarchy steering rate and acceleration) and the critic.
     make_actor = make_option_actor if cfg.hierarchy else make_continuous_actor
-    actor = make_actor(env, cfg.network.hidden).to(env.device)
-    critic = make_value_network(env, cfg.network.hidden).to(env.device)
+    actor = make_actor(env, cfg.network.hidden, safety_features=cfg.network.safety_features).to(env.device)
+    critic = make_value_network(env, cfg.network.hidden, safety_features=cfg.network.safety_features).to(env.device)
 
     # The loss and the optimiser, where a checkpoint left them.
     loss = ClipPPOLoss(actor, critic, clip_epsilon=cfg.loss.clip_epsilon, entropy_coeff=cfg.loss.entropy_coeff,

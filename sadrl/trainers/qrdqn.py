@@ -49,7 +49,8 @@ def main(cfg: DictConfig | QRDQNConfig) -> dict:
     env, pilot = train_env(cfg, train_bank, resume)
 
     # The Q-network and its explorer, epsilon-greedy over the allowed options.
-    qnet = make_q_network(env, cfg.network.hidden, num_outputs_per_option=cfg.network.quantiles).to(env.device)
+    qnet = make_q_network(env, cfg.network.hidden, num_outputs_per_option=cfg.network.quantiles,
+                          safety_features=cfg.network.safety_features).to(env.device)
     explore = EGreedyModule(option_spec(env.device), eps_init=cfg.explore.eps_init, eps_end=cfg.explore.eps_end,
                             annealing_num_steps=cfg.explore.annealing_frames, action_key="option",
                             action_mask_key="action_mask")

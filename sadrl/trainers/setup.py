@@ -8,6 +8,7 @@ from pathlib import Path
 import torch
 from torchrl.collectors import Collector
 
+from sadrl.devices import available_device
 from sadrl.envs.bank import ScenarioBank
 from sadrl.trainers.config import CollectorConfig, ScenariosConfig, TrainerConfig
 
@@ -15,12 +16,10 @@ __all__ = ["start", "scenario_banks", "test_kinds", "training_set", "train_env",
 
 
 def _check_device(device: str) -> None:
-    device = torch.device(device)
-    if device.type == "cuda" and not torch.cuda.is_available():
-        raise ValueError(f"config: device={device}: CUDA is not available "
-                         f"({'no GPU found' if torch.version.cuda else 'this torch build has no CUDA'})")
-    if device.type == "cuda" and device.index is not None and device.index >= torch.cuda.device_count():
-        raise ValueError(f"config: device={device}: there are {torch.cuda.device_count()} CUDA devices")
+    try:
+        available_device(device)
+    except ValueError as e:
+        raise ValueError(f"config: device: {e}") from None
 
 
 def start(cfg: TrainerConfig) -> None:
