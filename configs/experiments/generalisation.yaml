@@ -5,9 +5,19 @@ description: >-
   easy scenarios (WES), WES plus naturalistic traffic), 10^6 frames each (the paper's budget), each
   evaluated once on every test scenario of A, B, cut-out and naturalistic traffic. The real-road
   column is simulated naturalistic traffic (IDM/MOBIL), not recordings: a fresh machine has none.
+# The paper's G (%), row by row against ours: its training sets had 1000 scenarios per type (A, B,
+# cut-out; "full" = all three), its real-road set 300 highD recordings, its test sets 200 per type;
+# its real-road column is highD recordings, ours simulated naturalistic traffic.
 paper:
-  maintain: {real-road: 92, A: 0, B: 0, cutout: 0}
-  random: {real-road: 64, A: 53, B: 46, cutout: 24.5}
+  maintain: {A: 0.0, B: 0.0, cutout: 0.0, real-road (naturalistic): 92.0}
+  random: {A: 53.0, B: 46.0, cutout: 24.5, real-road (naturalistic): 64.0}
+  A only: {A: 95.5, B: 57.5, cutout: 56.5, real-road (naturalistic): 70.0}
+  B only: {A: 62.5, B: 69.5, cutout: 25.5, real-road (naturalistic): 68.0}
+  cut-out only: {A: 62.5, B: 56.0, cutout: 61.5, real-road (naturalistic): 68.0}
+  A + B + cut-out: {A: 74.5, B: 65.5, cutout: 54.0, real-road (naturalistic): 70.0}
+  real-road only: {A: 52.0, B: 61.5, cutout: 16.0, real-road (naturalistic): 88.0}
+  WES: {A: 86.0, B: 68.0, cutout: 60.0, real-road (naturalistic): 76.0}
+  WES + real-road: {A: 94.5, B: 69.5, cutout: 75.0, real-road (naturalistic): 82.0}
 sets:
   wes: {sizes: {A: [30, 10], B: [30, 10], cutout: [30, 10], naturalistic: [30, 10]}, seed: 0, easy_share: 0.2}
 baselines: [maintain, random, rule-based]

@@ -2,7 +2,8 @@
 description: >-
   The overfitting test: DQN, QR-DQN, PPO and A2C trained and tested on one type A scenario that
   maintain and random fail (the lead brakes; built with seed 0), 200,000 frames each as in the paper.
-paper: {A2C: "above 95", PPO: "far lower", DQN: "far lower", QR-DQN: "far lower"}
+paper: {A2C: "G above 95 %, collisions below 5 %", PPO: "G below 1 %, collisions above 95 %",
+        DQN: "G below 45 %, collisions above 55 %", QR-DQN: "G below 1 %, collisions above 90 %"}
 sets:
   one-a: {sizes: {A: [1, 1]}, seed: 0}
 baselines: [maintain, random]
