@@ -73,6 +73,9 @@ SETTINGS = {
     "defaults, safety features": ["network.safety_features=true"],
     "defaults, safety features, accelerate 0.5 m/s^2": ["network.safety_features=true",
                                                         "options.accelerations=[0.5,0.0,-3.5,-8.0]"],
+    "defaults, shield assumes the lead brakes at 9.8 m/s^2": ["shield.lead_decel=9.8"],
+    "defaults, shield assumes the lead brakes at 9.8 m/s^2, accelerate 0.5 m/s^2": [
+        "shield.lead_decel=9.8", "options.accelerations=[0.5,0.0,-3.5,-8.0]"],
 }
 BASELINES = ("maintain", "random", "random-per-step", "untrained", "rule-based")
 
@@ -136,6 +139,8 @@ def main() -> int:
             continue
         if args.source:
             label, overrides = f"{label}, trained on {Path(args.source).name}", [*overrides, f"scenarios.source={args.source}"]
+            if not any((Path(args.source) / "test").rglob("*.xml*")):  # a set of training scenarios only
+                overrides.append(f"scenarios.test_source={default_set_dir()}")  # tests during training
         for seed in args.seeds:
             if (label, seed) in done:
                 continue

@@ -36,27 +36,29 @@ def scenario_banks(cfg: ScenariosConfig) -> tuple[ScenarioBank | None, ScenarioB
     ``test_source`` (a set folder) gives the test split instead. The stream (``source=stream``) has no
     train bank (None) and tests on the default set's test split unless ``test_source`` names one.
     """
-    from sadrl.scenarios.building import ensure_default_set
-    from sadrl.scenarios.cache import load_set
-
     test_source = cfg.test_source
     if test_source and test_source not in ("default", "random") and not Path(test_source).is_dir():
         raise FileNotFoundError(f"scenarios.test_source: {test_source} is not a scenario set folder")
-    if test_source or cfg.source == "stream":
-        test = scenario_banks(dataclasses.replace(cfg, source=test_source or "default", test_source=None))[1]
-        return None if cfg.source == "stream" else scenario_banks(dataclasses.replace(cfg, test_source=None))[0], test
-    if cfg.source == "random":
+    train = None if cfg.source == "stream" else _split_bank(cfg, cfg.source, train=True)
+    test_from = test_source or ("default" if cfg.source == "stream" else cfg.source)
+    return train, _split_bank(cfg, test_from, train=False)
+
+
+def _split_bank(cfg: ScenariosConfig, source: str, train: bool) -> ScenarioBank:
+    """The train (or test) split of ``source`` (``default``, ``random`` or a set folder), with
+    ``cfg``'s kinds and count; only that split is read."""
+    from sadrl.scenarios.building import ensure_default_set
+    from sadrl.scenarios.cache import load_set
+
+    if source == "random":
         from sadrl.scenarios.builders import random_traffic_bank
 
-        return random_traffic_bank(32, seed=1), random_traffic_bank(8, seed=2)
-    folder = ensure_default_set() if cfg.source == "default" else Path(cfg.source)
+        return random_traffic_bank(32, seed=1) if train else random_traffic_bank(8, seed=2)
+    folder = ensure_default_set() if source == "default" else Path(source)
     if not folder.is_dir():
         raise FileNotFoundError(f"scenarios.source: {folder} is not a scenario set folder")
-    kinds = list(cfg.kinds) if cfg.kinds else None
-    banks = [load_set(folder, split, kinds=kinds) for split in (cfg.train_split, cfg.test_split)]
-    if cfg.count:  # the first scenarios of each split (e.g. one, for the overfitting test)
-        banks = [bank[: cfg.count] for bank in banks]
-    return banks[0], banks[1]
+    bank = load_set(folder, cfg.train_split if train else cfg.test_split, kinds=list(cfg.kinds) if cfg.kinds else None)
+    return bank[: cfg.count] if cfg.count else bank  # the first scenarios (e.g. one, for the overfitting test)
 
 
 def test_kinds(cfg: ScenariosConfig, bank: ScenarioBank) -> list[str]:
