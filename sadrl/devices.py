@@ -4,7 +4,16 @@ from __future__ import annotations
 
 import torch
 
-__all__ = ["available_device"]
+__all__ = ["is_device_name", "available_device"]
+
+
+def is_device_name(text: str) -> bool:
+    """Whether ``text`` names a torch device (``cpu``, ``cuda``, ``cuda:1``, ...), present or not."""
+    try:
+        torch.device(text)
+    except (RuntimeError, TypeError, ValueError):
+        return False
+    return True
 
 
 def available_device(text: str | torch.device) -> torch.device:
@@ -14,10 +23,9 @@ def available_device(text: str | torch.device) -> torch.device:
         ValueError: not a device name, or a CUDA device this machine (or this torch build) lacks;
             the message names the device and why.
     """
-    try:
-        device = torch.device(text)
-    except (RuntimeError, TypeError):
-        raise ValueError(f"not a torch device: {text!r} (e.g. cpu, cuda, cuda:1)") from None
+    if not is_device_name(text):
+        raise ValueError(f"not a torch device: {text!r} (e.g. cpu, cuda, cuda:1)")
+    device = torch.device(text)
     if device.type == "cuda" and not torch.cuda.is_available():
         raise ValueError(f"{device}: CUDA is not available "
                          f"({'no GPU found' if torch.version.cuda else 'this torch build has no CUDA'})")

@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
-import torch
 from omegaconf import MISSING
 
+from sadrl.devices import is_device_name
 from sadrl.envs.config import HighwayConfig
 from sadrl.modules.options import OptionConfig
 from sadrl.modules.shield import ShieldConfig
@@ -148,9 +148,7 @@ class NetworkConfig:
 
     Attributes:
         hidden: the MLPs' hidden layer widths.
-        safety_features: the networks also read the neighbours' inverse time to collision,
-            needed deceleration and time gap (:func:`sadrl.modules.networks.safety_features`),
-            beside the observation.
+        safety_features: the networks also read :func:`sadrl.modules.networks.safety_features`.
     """
 
     hidden: tuple[int, ...] = (64, 64)
@@ -351,10 +349,8 @@ class TrainerConfig:
     def __post_init__(self):
         name = type(self).__name__
         _at_least(self, 1, "threads")
-        try:
-            torch.device(self.device)
-        except (RuntimeError, ValueError):
-            raise ValueError(f"{name}.device: not a torch device: {self.device!r}") from None
+        if not is_device_name(self.device):
+            raise ValueError(f"{name}.device: not a torch device: {self.device!r}")
         per_batch, batch = self.collector.frames_per_batch, self.env.batch_size
         if per_batch % batch:
             raise ValueError(f"{name}.collector.frames_per_batch ({per_batch}) must be a multiple of env.batch_size "
