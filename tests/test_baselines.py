@@ -78,3 +78,21 @@ def test_rule_based_driver_brakes_for_a_slow_lead_and_passes_when_allowed():
     out = RuleBasedDriver()(td)["option"].tolist()
     assert out[0] // 4 == 1  # passes on the left (brakes only if the lead is very close)
     assert out[1] == option_index("keep_lane", "hard_brake")  # 15^2 / (2 * 21) = 5.4 m/s^2 needed
+
+
+def test_the_untrained_actor_samples_the_same_episodes_from_run_to_run():
+    from sadrl.modules.baselines import untrained_actor
+    from sadrl.modules.hierarchy import make_env
+
+    bank = random_traffic_bank(6, horizon=60, seed=4)
+    env = make_env(bank, batch_size=1)[0]
+    runs = []
+    for noise in (0, 1):
+        torch.manual_seed(noise)  # whatever torch's random state, the same draws
+        before = torch.get_rng_state()
+        runs.append(evaluate(untrained_actor(env), bank, batch_size=3))
+        assert torch.equal(torch.get_rng_state(), before)  # and torch's random state is left as it was
+    assert torch.equal(runs[0].codes, runs[1].codes) and torch.equal(runs[0].steps, runs[1].steps)
+    # It does sample: the same actor's greedy choices drive differently.
+    greedy = evaluate(untrained_actor(env).module, bank, batch_size=3)
+    assert not torch.equal(greedy.steps, runs[0].steps)

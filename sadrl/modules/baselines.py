@@ -80,25 +80,53 @@ class RandomOption(TensorDictModuleBase):
 
 
 class Sampled(TensorDictModuleBase):
-    """Runs a stochastic ``module`` in its sampling mode, whatever mode its caller asks for."""
+    """Runs a stochastic ``module`` in its sampling mode, whatever mode its caller asks for.
 
-    def __init__(self, module: TensorDictModuleBase):
+    Args:
+        module: the stochastic module (e.g. the option actor).
+        seed: None: it draws from torch's random state; a seed: from a random stream of its own,
+            seeded with it on the first input's device and carried from call to call, so that
+            its draws repeat from run to run and leave torch's random state as it was.
+    """
+
+    def __init__(self, module: TensorDictModuleBase, seed: int | None = None):
         super().__init__()
-        self.module = module
+        self.module, self.seed = module, seed
         self.in_keys, self.out_keys = list(module.in_keys), list(module.out_keys)
+        self._stream: tuple | None = None  # (device, CPU state, CUDA state or None)
 
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+    def _sample(self, tensordict: TensorDictBase) -> TensorDictBase:
         with set_exploration_type(ExplorationType.RANDOM):
             return self.module(tensordict)
 
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if self.seed is None:
+            return self._sample(tensordict)
+        device = _batch(tensordict)[1]
+        cuda = [device] if device.type == "cuda" else []
+        with torch.random.fork_rng(devices=cuda):
+            if self._stream is None or self._stream[0] != device:
+                torch.random.default_generator.manual_seed(self.seed)
+                if cuda:
+                    with torch.cuda.device(device):
+                        torch.cuda.manual_seed(self.seed)
+            else:
+                torch.set_rng_state(self._stream[1])
+                if cuda:
+                    torch.cuda.set_rng_state(self._stream[2], device)
+            out = self._sample(tensordict)
+            self._stream = (device, torch.get_rng_state(), torch.cuda.get_rng_state(device) if cuda else None)
+        return out
+
 
 def untrained_actor(env, hidden: tuple[int, ...] = (64, 64), seed: int = 0) -> Sampled:
-    """The option actor as initialised for training (seeded), sampling: the learner before it learns."""
+    """The option actor as initialised for training (seeded), sampling from a stream of its own
+    (seeded too): the learner before it learns, the same from run to run."""
     from sadrl.modules.networks import make_option_actor
 
     with torch.random.fork_rng():
         torch.manual_seed(seed)
-        return Sampled(make_option_actor(env, hidden))
+        return Sampled(make_option_actor(env, hidden), seed=seed)
 
 
 @dataclass(frozen=True)
