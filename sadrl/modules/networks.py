@@ -22,8 +22,8 @@ from torchrl.modules import MLP, MaskedCategorical, ProbabilisticActor, QValueMo
 from sadrl.envs import observation as ob
 from sadrl.modules.options import NUM_OPTIONS
 
-__all__ = ["ObservationFlattener", "SafetyFeatures", "safety_features", "make_option_actor", "make_value_network", "make_q_network",
-           "make_continuous_actor", "option_spec"]
+__all__ = ["ObservationFlattener", "SafetyFeatures", "safety_features", "make_option_actor", "make_value_network",
+           "make_q_network", "make_continuous_actor", "option_spec"]
 
 
 def option_spec(device: torch.device | str | None = None) -> Categorical:
@@ -128,15 +128,14 @@ class SafetyFeatures(TensorDictModuleBase):
         return tensordict.set(self.out_keys[0], f.flatten(-2))
 
 
-def _encoder(env, safety: bool) -> tuple[TensorDictSequential, int]:
-    """The modules that write ``"features"`` and how many there are."""
+def _encoder(env, safety: bool) -> tuple[list[TensorDictModuleBase], int]:
+    """The modules that write ``"features"``, in order, and how many features there are."""
     flat = ObservationFlattener.from_env(env)
     if not safety:
-        return TensorDictSequential(flat), flat.num_features
-    base = getattr(env, "base_env", env)
-    derived = SafetyFeatures(base.config.sensor_range)
+        return [flat], flat.num_features
+    derived = SafetyFeatures(getattr(env, "base_env", env).config.sensor_range)
     flat = ObservationFlattener([*flat.in_keys, derived.out_keys[0]], [*flat.shapes, (derived.num_features,)])
-    return TensorDictSequential(derived, flat), flat.num_features
+    return [derived, flat], flat.num_features
 
 
 def _mlp(num_in: int, num_out: int, hidden: Sequence[int], activation=nn.Tanh) -> MLP:
@@ -154,7 +153,7 @@ def make_option_actor(env, hidden: Sequence[int] = (64, 64), mask_key: str = "ac
     features, n = _encoder(env, safety_features)
     logits = TensorDictModule(_mlp(n, NUM_OPTIONS, hidden), in_keys=["features"], out_keys=["logits"])
     return ProbabilisticActor(
-        TensorDictSequential(features, logits), in_keys={"logits": "logits", "mask": mask_key}, out_keys=[option_key],
+        TensorDictSequential(*features, logits), in_keys={"logits": "logits", "mask": mask_key}, out_keys=[option_key],
         distribution_class=MaskedCategorical, return_log_prob=True, spec=option_spec(env.device),
     )
 
@@ -162,7 +161,7 @@ def make_option_actor(env, hidden: Sequence[int] = (64, 64), mask_key: str = "ac
 def make_value_network(env, hidden: Sequence[int] = (64, 64), safety_features: bool = False) -> TensorDictSequential:
     """State-value network for actor-critic losses: writes ``"state_value"``."""
     features, n = _encoder(env, safety_features)
-    return TensorDictSequential(features, ValueOperator(_mlp(n, 1, hidden), in_keys=["features"]))
+    return TensorDictSequential(*features, ValueOperator(_mlp(n, 1, hidden), in_keys=["features"]))
 
 
 def make_q_network(env, hidden: Sequence[int] = (64, 64), mask_key: str = "action_mask",
@@ -181,13 +180,13 @@ def make_q_network(env, hidden: Sequence[int] = (64, 64), mask_key: str = "actio
     mlp = _mlp(num_in, NUM_OPTIONS * n, hidden, activation=nn.ReLU)
     if n == 1:
         head = TensorDictModule(mlp, in_keys=["features"], out_keys=["action_value"])
-        return TensorDictSequential(features, head, QValueModule(
+        return TensorDictSequential(*features, head, QValueModule(
             action_space="categorical", action_mask_key=mask_key, spec=option_spec(env.device),
             out_keys=[option_key, "action_value", "chosen_action_value"]))
     quantiles = TensorDictModule(nn.Sequential(mlp, nn.Unflatten(-1, (n, NUM_OPTIONS))), in_keys=["features"],
                                  out_keys=["quantiles"])
     mean = TensorDictModule(lambda q: q.mean(-2), in_keys=["quantiles"], out_keys=["action_value"])
-    return TensorDictSequential(features, quantiles, mean, QValueModule(
+    return TensorDictSequential(*features, quantiles, mean, QValueModule(
         action_space="categorical", action_mask_key=mask_key, spec=option_spec(env.device),
         out_keys=[option_key, "action_value", "chosen_action_value"]))
 
@@ -205,7 +204,7 @@ def make_continuous_actor(env, hidden: Sequence[int] = (64, 64), safety_features
     net = nn.Sequential(_mlp(n, 4, hidden), NormalParamExtractor())
     params = TensorDictModule(net, in_keys=["features"], out_keys=["loc", "scale"])
     return ProbabilisticActor(
-        TensorDictSequential(features, params), in_keys=["loc", "scale"], out_keys=["action"],
+        TensorDictSequential(*features, params), in_keys=["loc", "scale"], out_keys=["action"],
         distribution_class=TanhNormal, distribution_kwargs={"low": low, "high": high}, return_log_prob=True,
         spec=env.action_spec_unbatched if hasattr(env, "action_spec_unbatched") else None,
     )
