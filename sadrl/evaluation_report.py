@@ -23,13 +23,18 @@ BASELINES = ("maintain", "random", "random-per-step", "untrained", "rule-based")
 
 
 def load_policy(spec: str, bank: ScenarioBank) -> tuple[TensorDictModuleBase, bool]:
-    """A policy from a baseline name, a trainer checkpoint (``.pt``) or ``module:attribute``, and
-    whether it picks options (True; False for a continuous-control checkpoint).
+    """A policy from a baseline name, an option's name, a trainer checkpoint (``.pt``) or
+    ``module:attribute``, and whether it picks options (True; False for a continuous-control checkpoint).
 
+    An option's name (``"change_right/maintain"``, one of :data:`~sadrl.modules.options.OPTIONS`) is
+    the policy that always asks for that option (the shield replaces it where it is not allowed).
     ``module:attribute`` names a ``TensorDictModule`` or a function of no arguments that returns one.
     """
-    from sadrl.modules.baselines import RandomOption, RuleBasedDriver, maintain_policy, untrained_actor
+    from sadrl.modules.baselines import ConstantOption, RandomOption, RuleBasedDriver, maintain_policy, untrained_actor
+    from sadrl.modules.options import OPTIONS
 
+    if spec in OPTIONS:
+        return ConstantOption(spec), True
     if spec == "maintain":
         return maintain_policy(), True
     if spec == "random":
@@ -54,7 +59,8 @@ def load_policy(spec: str, bank: ScenarioBank) -> tuple[TensorDictModuleBase, bo
         if not isinstance(policy, TensorDictModuleBase):
             raise ValueError(f"policy {spec!r}: not a TensorDictModule (got {type(policy).__name__})")
         return policy, True
-    raise ValueError(f"policy {spec!r}: expected one of {BASELINES}, a checkpoint .pt or module:attribute")
+    raise ValueError(f"policy {spec!r}: expected one of {BASELINES}, an option such as change_right/maintain, "
+                     "a checkpoint .pt or module:attribute")
 
 
 def checkpoint_policy(path: str, bank: ScenarioBank) -> tuple[TensorDictModuleBase, bool]:

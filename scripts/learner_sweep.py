@@ -77,7 +77,9 @@ SETTINGS = {
     "defaults, shield assumes the lead brakes at 9.8 m/s^2, accelerate 0.5 m/s^2": [
         "shield.lead_decel=9.8", "options.accelerations=[0.5,0.0,-3.5,-8.0]"],
 }
-BASELINES = ("maintain", "random", "random-per-step", "untrained", "rule-based")
+BASELINES = ("maintain", "random", "random-per-step", "untrained", "rule-based",
+             # the constant policies that do best here: always the same option, the shield replacing it
+             "change_left/accelerate", "change_left/maintain", "change_right/accelerate", "change_right/maintain")
 
 
 def test_banks(folders: list[str]) -> dict[str, object]:

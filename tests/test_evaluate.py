@@ -105,3 +105,17 @@ def test_sadrl_evaluate_takes_a_device_and_refuses_a_bad_one(capsys):
     if not torch.cuda.is_available():  # one line, not a traceback from the first CUDA call
         assert main(["evaluate", "maintain", "--device", "cuda"]) == 2
         assert capsys.readouterr().err.count("\n") == 1
+
+
+def test_an_option_name_is_the_policy_that_always_asks_for_it():
+    from sadrl.evaluation_report import load_policy
+    from sadrl.modules.baselines import ConstantOption
+    from sadrl.modules.options import option_index
+
+    bank = random_traffic_bank(4, horizon=30, seed=11)
+    policy, picks_options = load_policy("change_right/maintain", bank)
+    assert picks_options and isinstance(policy, ConstantOption) and policy.option == option_index("change_right", "maintain")
+    by_name, maintain = (evaluate_sets([spec], {"set": bank}, stream=None)[0] for spec in ("keep_lane/maintain", "maintain"))
+    assert {k: v for k, v in by_name.items() if k != "policy"} == {k: v for k, v in maintain.items() if k != "policy"}
+    with pytest.raises(ValueError, match="an option such as change_right/maintain"):
+        load_policy("change_up/maintain", bank)
