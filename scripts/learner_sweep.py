@@ -71,6 +71,7 @@ SETTINGS = {
     "defaults, accelerate 0.5 m/s^2, learning rate 0.002": ["options.accelerations=[0.5,0.0,-3.5,-8.0]",
                                                            "optim.lr=0.002"],
     "defaults, entropy 0.05": ["loss.entropy_coeff=0.05"],
+    "defaults, entropy 0.1": ["loss.entropy_coeff=0.1"],
     "defaults, safety features": ["network.safety_features=true"],
     "defaults, safety features, accelerate 0.5 m/s^2": ["network.safety_features=true",
                                                         "options.accelerations=[0.5,0.0,-3.5,-8.0]"],
