@@ -48,7 +48,7 @@ def phases(kind: str, n: int, seed: int) -> dict:
     """Seconds spent in each phase of selecting ``n`` scenarios of ``kind`` (one thread)."""
     import torch
 
-    from sadrl.scenarios import selection, verify
+    from sadrl.scenarios import selection
     from sadrl.scenarios.synthetic import SyntheticConfig
 
     spent = {"drafting": 0.0, "feasibility": 0.0, "start check and env set-up": 0.0, "maintain": 0.0, "search": 0.0}

@@ -76,8 +76,6 @@ SETTINGS = {
     "defaults, safety features, accelerate 0.5 m/s^2": ["network.safety_features=true",
                                                         "options.accelerations=[0.5,0.0,-3.5,-8.0]"],
     "defaults, shield assumes the lead brakes at 9.8 m/s^2": ["shield.lead_decel=9.8"],
-    "defaults, shield assumes the lead brakes at 9.8 m/s^2, accelerate 0.5 m/s^2": [
-        "shield.lead_decel=9.8", "options.accelerations=[0.5,0.0,-3.5,-8.0]"],
 }
 BASELINES = ("maintain", "random", "random-per-step", "untrained", "rule-based",
              # the constant policies that do best here: always the same option, the shield replacing it

@@ -17,6 +17,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from sadrl.experiments import load_experiment  # noqa: E402
 from sadrl.io import atomic_write_text  # noqa: E402
 
 ORDER = ["overfitting", "generalisation", "seeds", "ablation_no_hierarchy", "no_synthetic"]
@@ -24,10 +25,7 @@ ORDER = ["overfitting", "generalisation", "seeds", "ablation_no_hierarchy", "no_
 
 def paper_figures(name: str) -> dict:
     """The paper's figures for experiment ``name``: its config's ``paper:`` entry ({} when none)."""
-    import yaml
-
-    config = ROOT / "configs" / "experiments" / f"{name}.yaml"
-    return (yaml.safe_load(config.read_text()) or {}).get("paper") or {} if config.exists() else {}
+    return load_experiment(name).get("paper") or {}
 
 
 def ours_g(results: dict) -> dict[str, dict[str, list[float]]]:
