@@ -220,6 +220,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     import torch
 
     from sadrl.envs.config import HighwayConfig
+    from sadrl.envs.reactive import ReactiveConfig
     from sadrl.evaluation_report import evaluate_sets, load_splits, markdown_table, write_report
 
     for spec in args.policies:  # before the sets load (or the default set is built)
@@ -229,7 +230,8 @@ def _evaluate(args: argparse.Namespace) -> int:
     banks, kinds = load_splits(args.sets, args.split)
     try:
         rows = evaluate_sets(args.policies, banks, kinds=kinds, batch_size=args.batch,
-                             config=HighwayConfig(compile=args.compile), device=args.device)
+                             config=HighwayConfig(compile=args.compile, reactive=ReactiveConfig(vehicles=args.reactive)),
+                             device=args.device)
     except RuntimeError as e:  # a checkpoint that does not fit its config (load_state_dict)
         raise UserError(f"evaluate: {e}") from e
     print(markdown_table(rows), end="")
@@ -319,6 +321,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--threads", type=_POSITIVE, default=1, help="torch threads (default 1: more rarely pay here)")
     ev.add_argument("--compile", action="store_true", help="compile the step (takes minutes; pays for large sets only)")
     ev.add_argument("--device", type=_device, default="cpu", help="torch device, e.g. cpu or cuda")
+    ev.add_argument("--reactive", type=_COUNT, default=0, metavar="N",
+                    help="followers that would drive into the ego switch to IDM, up to N at once per episode "
+                         "(default 0: open-loop replay, as in the paper)")
     ev.set_defaults(func=_evaluate)
     exp = sub.add_parser("experiment", help="run (or continue) one of the paper's experiments, configs/experiments/NAME.yaml")
     exp.add_argument("name", help="overfitting, generalisation, seeds, ablation_no_hierarchy, no_synthetic, or a .yaml")

@@ -17,6 +17,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 from sadrl.envs.bank import ScenarioBank
 from sadrl.envs.config import HighwayConfig
 from sadrl.envs.fault import collision_at_fault
+from sadrl.envs.reactive import overlay, recorded_at
 from sadrl.envs.highway import HighwayEnv
 from sadrl.envs.metrics import REASONS, Termination
 from sadrl.modules.hierarchy import PolicyMux, hierarchical_policy, make_env, policy_period
@@ -222,7 +223,7 @@ def _run_rows(env, run, bank: ScenarioBank, scenarios: Tensor, *, hierarchical: 
                     count = torch.where(ended, nxt["shield_interventions"].reshape(B), count)
                 crashed = ended & (code == int(Termination.COLLISION))
                 if bool(crashed.any()):
-                    fault = fault | (crashed & _at_fault(nxt["state"], bank, vehicle))
+                    fault = fault | (crashed & _at_fault(nxt["state"], bank, vehicle, base._traffic))
                 if progress is not None and (k := int(ended[:n].sum())):
                     progress(k)
                 if bool((code != 0).all()):
@@ -235,13 +236,24 @@ def _run_rows(env, run, bank: ScenarioBank, scenarios: Tensor, *, hierarchical: 
     return EvalResult(codes=codes.cpu(), steps=steps.cpu(), interventions=interventions.cpu(), at_fault=at_fault.cpu())
 
 
-def _at_fault(state: TensorDictBase, bank: ScenarioBank, vehicle) -> Tensor:
-    """``(B,)`` whether the ego, in the env's ``"state"`` after a step, is at fault in a collision there."""
+def _at_fault(state: TensorDictBase, bank: ScenarioBank, vehicle, traffic=None) -> Tensor:
+    """``(B,)`` whether the ego, in the env's ``"state"`` after a step, is at fault in a collision there.
+
+    Reactive vehicles (``state["reactive"]``, with the env's traffic index ``traffic``) are
+    where their state puts them, not where their recordings are.
+    """
     ego = state["ego"]  # the rear axle; the box is centred ``b`` ahead of it
     x, y, v, yaw = ego["x"], ego["y"], ego["v"], ego["yaw"]
     scen, t = state["scenario"], state["t"].clamp_max(bank.veh_x.shape[-1] - 1)
     at = lambda a: a[scen, :, t] if a.dim() == 3 else a[scen]  # noqa: E731
+    vx, vy, vyaw, valid = at(bank.veh_x), at(bank.veh_y), at(bank.veh_yaw), at(bank.veh_valid)
+    if "reactive" in state.keys():
+        slots = state["reactive"]
+        moved = recorded_at(traffic, scen, slots["vehicle"], slots["tau"])
+        vx, vy = overlay(vx, slots["vehicle"], moved.x), overlay(vy, slots["vehicle"], moved.y)
+        vyaw = overlay(vyaw, slots["vehicle"], torch.atan2(moved.sin_yaw, moved.cos_yaw))
+        valid = overlay(valid, slots["vehicle"], moved.valid)
     _, fault = collision_at_fault(x + vehicle.b * torch.cos(yaw), y + vehicle.b * torch.sin(yaw), yaw, v,
-                                  state["accel"], vehicle.length, vehicle.width, at(bank.veh_x), at(bank.veh_y),
-                                  at(bank.veh_yaw), at(bank.veh_length), at(bank.veh_width), at(bank.veh_valid))
+                                  state["accel"], vehicle.length, vehicle.width, vx, vy, vyaw,
+                                  at(bank.veh_length), at(bank.veh_width), valid)
     return fault

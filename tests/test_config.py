@@ -5,6 +5,7 @@ import dataclasses
 import pytest
 
 from sadrl.envs.config import HighwayConfig, RewardConfig
+from sadrl.envs.reactive import ReactiveConfig
 from sadrl.trainers.compose import compose_config, typed
 from sadrl.trainers.config import A2CConfig
 
@@ -22,6 +23,7 @@ def test_values_are_taken():
     cfg = env_config("env.reward.collision=-5", "env.standstill_time=2", "env.compile=true")
     assert cfg.reward == RewardConfig(collision=-5.0) and cfg.standstill_time == 2.0 and cfg.compile
     assert isinstance(cfg, HighwayConfig)  # what the env takes
+    assert env_config("env.reactive.vehicles=2").reactive == ReactiveConfig(vehicles=2)
 
 
 @pytest.mark.parametrize("override, message", [
@@ -31,6 +33,7 @@ def test_values_are_taken():
     ("env.allow_reverse=maybe", r"config: env.allow_reverse expects true or false, got .maybe."),
     ("env.invalid_action=ignore", r"config: env.invalid_action must be raise or zero, got 'ignore'"),
     ("env.sensor_range=-1.0", r"config: env.sensor_range must be positive"),
+    ("env.reactive.vehicles=-1", r"config: env.reactive.vehicles must be 0 or more"),
 ])
 def test_bad_config_names_the_key(override, message):
     with pytest.raises(ValueError, match=message):

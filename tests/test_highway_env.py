@@ -288,7 +288,7 @@ def test_state_is_named_and_starts_at_the_scenarios_ego(traffic):
     assert all(torch.equal(a, b) for a, b in zip(state.ego, ego))
     assert torch.equal(state.t, torch.zeros(3, dtype=torch.long))
     after = env.step(td.set("action", torch.zeros(3, 2)))["next", "state"]
-    assert torch.equal(after["t"], torch.ones(3, dtype=torch.long)) and set(after.keys()) == set(HighwayState._fields)
+    assert torch.equal(after["t"], torch.ones(3, dtype=torch.long)) and set(after.keys()) == set(HighwayState._fields) - {"reactive"}  # off
 
 
 def test_curved_road_lane_frame():

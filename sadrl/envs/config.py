@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from sadrl.envs.dynamics import VEHICLE_TYPE_2, VehicleParams
+from sadrl.envs.reactive import ReactiveConfig
 
 __all__ = ["RewardConfig", "HighwayConfig"]
 
@@ -53,6 +54,9 @@ class HighwayConfig:
             sub-envs) or ``"zero"`` (replaced by 0). Finite values beyond the bounds are
             always clipped to the action spec, then constrained by the vehicle model.
         compile: run the step's numerical core through ``torch.compile``.
+        reactive: followers that would drive into the ego switch to IDM
+            (:mod:`sadrl.envs.reactive`); off by default (``vehicles=0``): every other vehicle
+            replays its recording open loop, as in the paper.
     """
 
     vehicle: VehicleParams = VEHICLE_TYPE_2
@@ -63,6 +67,7 @@ class HighwayConfig:
     allow_reverse: bool = False
     invalid_action: str = "raise"
     compile: bool = False
+    reactive: ReactiveConfig = field(default_factory=ReactiveConfig)
 
     def __post_init__(self):
         if self.invalid_action not in ("raise", "zero"):

@@ -28,8 +28,9 @@ from sadrl.envs.render import FrameStyle, StateRenderer
 from sadrl.envs.road import (
     Road, cached_lane_coordinates, offsets_on_lanes, project_onto_lanes, project_points, tracking_window,
 )
-from sadrl.envs.state import EgoState, HighwayState
-from sadrl.envs.traffic import cached_traffic_index, collision_candidates, lane_neighbors
+from sadrl.envs.state import EgoState, HighwayState, TrafficState
+from sadrl.envs import reactive as rx
+from sadrl.envs.traffic import cached_traffic_index, collision_candidates, lane_neighbors, lane_neighbors_with
 
 __all__ = ["HighwayEnv"]
 
@@ -159,6 +160,10 @@ class HighwayEnv(EnvBase):
             hint=Unbounded(shape=(*B, L), dtype=torch.long, device=self.device),
             shape=B, device=self.device,
         )
+        if (R := self.config.reactive.vehicles) > 0:
+            state["reactive"] = Composite(
+                vehicle=Unbounded(shape=(*B, R), dtype=torch.long, device=self.device),
+                tau=Unbounded(shape=(*B, R), **f32), v=Unbounded(shape=(*B, R), **f32), shape=B, device=self.device)
         self.observation_spec = Composite(
             observation=Composite(
                 ego=Unbounded(shape=(*B, len(ob.EGO_FEATURES)), **f32),
@@ -237,18 +242,31 @@ class HighwayEnv(EnvBase):
         (TorchRL's ``PixelRenderTransform(pass_tensordict=True)`` does)."""
         if getattr(self, "_renderer", None) is None or (style is not None and style != self._renderer.style):
             self._renderer = StateRenderer(self.bank, self.config, style)
-        if index is None:
-            return np.stack([self._renderer.frame(tensordict["state"], i, text) for i in range(self.batch_size[0])])
-        return self._renderer.frame(tensordict["state"], index, text)
+        state = tensordict["state"]
+        rows = range(self.batch_size[0]) if index is None else [index]
+        frames = [self._renderer.frame(state, i, text, moved=self.moved_vehicles(state, i)) for i in rows]
+        return np.stack(frames) if index is None else frames[0]
+
+    def moved_vehicles(self, state: TensorDictBase, i: int) -> dict[int, tuple[float, float, float]]:
+        """Where the reactive vehicles of sub-env ``i`` are in ``state`` (its ``"state"`` entry):
+        ``{vehicle: (x, y, yaw)}`` of their centres, empty in open-loop replay."""
+        if "reactive" not in state.keys():
+            return {}
+        slots = state["reactive"][i : i + 1]
+        pose = rx.recorded_at(self._traffic, state["scenario"][i : i + 1], slots["vehicle"], slots["tau"])
+        yaw = torch.atan2(pose.sin_yaw, pose.cos_yaw)
+        return {int(n): (float(pose.x[0, k]), float(pose.y[0, k]), float(yaw[0, k]))
+                for k, n in enumerate(slots["vehicle"][0].tolist()) if n >= 0}
 
     # ------------------------------------------------------------- simulation
     def _evaluate(self, scen: Tensor, t: Tensor, ego: EgoState, accel: Tensor, hint: Tensor,
-                  window: Tensor) -> dict[str, Tensor]:
+                  window: Tensor, reactive: rx.ReactiveState | None = None) -> dict[str, Tensor]:
         """Observation and events of the ego in state ``ego`` at step ``t``; all inputs ``(B, ...)``.
 
         ``accel`` ``(B,)`` is the last step's realised acceleration [m/s^2]; ``hint`` ``(B, L)``
         holds a segment of each lane near the ego; ``window`` the offsets around it to search
-        for the centre's closest segment.
+        for the centre's closest segment; ``reactive`` the reactive slots at the last step
+        (None in open-loop replay), moved here to step ``t``.
         """
         vp, bank, L = self.config.vehicle, self.bank, self.bank.num_lanes
         psi, v = ego.yaw, ego.v
@@ -278,11 +296,25 @@ class HighwayEnv(EnvBase):
         right_edge = (c_hw.gather(1, rm) + c_d.gather(1, rm))[:, 0]
         # Other vehicles at step t: the few that may touch the ego, and the lane neighbours.
         step_row = scen * self._T + t.clamp_max(self._T - 1)  # stepping past the end repeats the last step
-        cand = collision_candidates(self._traffic, step_row, ego_s)  # fields (B, 2K)
+        if reactive is None:
+            cand = collision_candidates(self._traffic, step_row, ego_s)  # fields (B, 2K)
+            nb_veh, nb_present = lane_neighbors(self._traffic, step_row, ego_s, lane)
+        else:
+            # Reactive followers drive on from their last state; the recording of each stays out.
+            reactive, moved = rx.advance(reactive, self._traffic, scen, t, ego_s, ego_d, v, bank.dt[scen],
+                                         vp.length, vp.width, self.config.reactive)
+            cand, cand_id = collision_candidates(self._traffic, step_row, ego_s, return_ids=True)
+            away = (cand_id[..., None] == reactive.vehicle[:, None, :]).any(-1)
+            cand = TrafficState(*(torch.cat(f, dim=1) for f in zip(cand._replace(valid=cand.valid & ~away), moved)))
+            nb_veh, nb_present, nb_id = lane_neighbors_with(self._traffic, step_row, ego_s, lane, moved,
+                                                            reactive.vehicle)
+            follow = [ob.SLOT_INDEX[k] for k in ("left_follower", "follower", "right_follower")]
+            reactive = rx.switch_on(reactive, TrafficState(*(f[:, follow] for f in nb_veh)), nb_id[:, follow],
+                                    nb_present[:, follow], t, ego_s, ego_d, v, vp.length, vp.width,
+                                    self.config.reactive)
         box = (cx[:, None], cy[:, None], cos[:, None], sin[:, None], 0.5 * vp.length, 0.5 * vp.width)
         hit = collides(box, (cand.x, cand.y, cand.cos_yaw, cand.sin_yaw, 0.5 * cand.length, 0.5 * cand.width),
                        cand.valid)
-        nb_veh, nb_present = lane_neighbors(self._traffic, step_row, ego_s, lane)
         nb = ob.neighbor_features(nb_veh, nb_present, ego_s, ego_d, v, vp.length, self.config.sensor_range)
         # Goal.
         time = t.to(v.dtype) * bank.dt[scen]
@@ -302,7 +334,7 @@ class HighwayEnv(EnvBase):
         return dict(
             ego=ego_obs, neighbors=nb, goal=goal_obs, hint=centre.segment[:, 0], s=ego_s,
             collision=hit, offroad=offroad(corner_on_lane), in_goal=in_goal,
-            centre_error=d_lane.abs() / hw_lane, time=time,
+            centre_error=d_lane.abs() / hw_lane, time=time, reactive=reactive,
         )
 
     def _advance(self, state: HighwayState, action: Tensor, low: Tensor, high: Tensor) -> tuple[HighwayState, dict[str, Tensor]]:
@@ -321,7 +353,7 @@ class HighwayEnv(EnvBase):
         new = rk4_step(state.ego, action, dt, cfg.vehicle, allow_reverse=cfg.allow_reverse)
         t = state.t + 1
         accel = (new.v - state.ego.v) / dt
-        ev = self._evaluate(scen, t, new, accel, state.hint, self._window_centre)
+        ev = self._evaluate(scen, t, new, accel, state.hint, self._window_centre, state.reactive)
         still = torch.where(new.v < cfg.standstill_speed, state.still + dt, 0.0)
         past_goal_time = ev["time"] > bank.goal_time[scen][:, 1]
         timeout = (t >= bank.horizon[scen]) | past_goal_time
@@ -332,7 +364,8 @@ class HighwayEnv(EnvBase):
         terminated = (code != int(Termination.RUNNING)) & ~truncated
         reward = termination_reward(code, self._weights) + cfg.reward.progress * (ev["s"] - state.s)
         reward = reward + cfg.reward.lane_centre * ev["centre_error"]
-        after = HighwayState(ego=new, accel=accel, still=still, s=ev["s"], t=t, scenario=scen, hint=ev["hint"])
+        after = HighwayState(ego=new, accel=accel, still=still, s=ev["s"], t=t, scenario=scen, hint=ev["hint"],
+                             reactive=ev["reactive"])
         return after, dict(code=code, reward=reward, terminated=terminated, truncated=truncated,
                            ego=ev["ego"], neighbors=ev["neighbors"], goal=ev["goal"])
 
@@ -359,6 +392,13 @@ class HighwayEnv(EnvBase):
             batch_size=self.batch_size, device=self.device,
         )
 
+    def _free_slots(self, which: Tensor, fill) -> rx.ReactiveState | None:
+        """Reactive slots of the sub-envs ``which`` at reset: all free (None in open-loop replay)."""
+        if self.config.reactive.vehicles == 0:
+            return None
+        free = rx.empty_state(len(which), self.config.reactive.vehicles, self.device)
+        return rx.ReactiveState(*(fill(f) for f in free))
+
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         B, dev = self.batch_size[0], self.device
         mask = None if tensordict is None else tensordict.get("_reset", None)
@@ -383,7 +423,7 @@ class HighwayEnv(EnvBase):
                 "state": HighwayState(
                     ego=EgoState(*(fill(f[scen]) for f in self._ego0)), accel=zero, still=zero.clone(),
                     s=fill(obs0["s"][scen]), t=torch.zeros(B, dtype=torch.long, device=dev), scenario=fill(scen),
-                    hint=fill(obs0["hint"][scen])).to_dict(),
+                    hint=fill(obs0["hint"][scen]), reactive=self._free_slots(which, fill)).to_dict(),
                 "done": flag, "terminated": flag.clone(), "truncated": flag.clone(),
             },
             batch_size=self.batch_size, device=dev,

@@ -151,8 +151,10 @@ class FrameRenderer:
         self.veh = {k: n(getattr(b, f"veh_{k}")) for k in ("x", "y", "yaw", "valid")}
         self.veh_size = n(b.veh_length), n(b.veh_width)
 
-    def frame(self, t: int, ego: EgoPose, text: str = "") -> np.ndarray:
-        """The ``(H, W, 3)`` uint8 picture at step ``t`` with the ego at ``ego``."""
+    def frame(self, t: int, ego: EgoPose, text: str = "",
+              moved: dict[int, tuple[float, float, float]] | None = None) -> np.ndarray:
+        """The ``(H, W, 3)`` uint8 picture at step ``t`` with the ego at ``ego``; the vehicles in
+        ``moved`` (``{vehicle: (x, y, yaw)}``, reactive ones) are drawn there instead."""
         from PIL import Image, ImageDraw
 
         st = self.style
@@ -170,8 +172,10 @@ class FrameRenderer:
         T = self.veh["x"].shape[1]
         tt = min(max(int(t), 0), T - 1)
         length, width = self.veh_size
-        for i in np.flatnonzero(self.veh["valid"][:, tt]):
-            box = _box(self.veh["x"][i, tt], self.veh["y"][i, tt], self.veh["yaw"][i, tt], length[i], width[i])
+        moved = moved or {}
+        for i in sorted(set(np.flatnonzero(self.veh["valid"][:, tt]).tolist()) | set(moved)):
+            x, y, yaw = moved.get(i, (self.veh["x"][i, tt], self.veh["y"][i, tt], self.veh["yaw"][i, tt]))
+            box = _box(x, y, yaw, length[i], width[i])
             draw.polygon(pix(box), fill=TRAFFIC_RGB, outline=(10, 40, 90))
         draw.polygon(pix(_box(ego.x, ego.y, ego.yaw, ego.length, ego.width)), fill=EGO_RGB, outline=(110, 10, 10))
         if st.text:
@@ -194,9 +198,11 @@ class StateRenderer:
         self.bank, self.config, self.style = bank, config, style or FrameStyle()
         self._renderers: dict[int, FrameRenderer] = {}
 
-    def frame(self, state: TensorDictBase, i: int = 0, text: str = "") -> np.ndarray:
-        """The ``(H, W, 3)`` uint8 picture of sub-env ``i`` of ``state`` (the env's ``"state"`` entry)."""
+    def frame(self, state: TensorDictBase, i: int = 0, text: str = "",
+              moved: dict[int, tuple[float, float, float]] | None = None) -> np.ndarray:
+        """The ``(H, W, 3)`` uint8 picture of sub-env ``i`` of ``state`` (the env's ``"state"`` entry);
+        ``moved`` as for :meth:`FrameRenderer.frame`."""
         k = int(state["scenario"][i])
         if k not in self._renderers:
             self._renderers[k] = FrameRenderer(self.bank, k, self.style)
-        return self._renderers[k].frame(int(state["t"][i]), ego_pose(state, i, self.config), text)
+        return self._renderers[k].frame(int(state["t"][i]), ego_pose(state, i, self.config), text, moved)

@@ -91,6 +91,9 @@ class HighwayState(NamedTuple):
         scenario: ``(B,)`` long, the scenario each sub-env plays.
         hint: ``(B, L)`` long, a segment of each lane near the ego (where the next step's
             projection searches).
+        reactive: the followers driving by IDM instead of their recordings
+            (:class:`~sadrl.envs.reactive.ReactiveState`, fields ``(B, R)``), None in open-loop
+            replay (the default); in the tensordict under ``("state", "reactive")`` only when on.
     """
 
     ego: EgoState
@@ -100,12 +103,21 @@ class HighwayState(NamedTuple):
     t: Tensor
     scenario: Tensor
     hint: Tensor
+    reactive: "ReactiveState | None" = None
 
     @classmethod
     def from_tensordict(cls, td: Mapping) -> "HighwayState":
         """The state under ``td`` (e.g. ``tensordict["state"]``)."""
-        return cls(EgoState.from_tensordict(td["ego"]), *(td[k] for k in cls._fields[1:]))
+        from sadrl.envs.reactive import ReactiveState
+
+        reactive = (ReactiveState(*(td["reactive"][k] for k in ReactiveState._fields))
+                    if "reactive" in td.keys() else None)
+        return cls(EgoState.from_tensordict(td["ego"]), *(td[k] for k in cls._fields[1:-1]), reactive)
 
     def to_dict(self) -> dict:
-        """The fields as a nested dict (``"ego"`` a dict of :class:`EgoState`'s fields), for a tensordict."""
-        return {"ego": self.ego._asdict(), **{k: getattr(self, k) for k in self._fields[1:]}}
+        """The fields as a nested dict (``"ego"`` a dict of :class:`EgoState`'s fields, ``"reactive"``
+        one of :class:`~sadrl.envs.reactive.ReactiveState`'s where on), for a tensordict."""
+        out = {"ego": self.ego._asdict(), **{k: getattr(self, k) for k in self._fields[1:-1]}}
+        if self.reactive is not None:
+            out["reactive"] = self.reactive._asdict()
+        return out

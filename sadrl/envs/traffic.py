@@ -19,7 +19,7 @@ from torch import Tensor
 from sadrl.envs.state import TrafficState
 
 __all__ = ["TrafficIndex", "build_traffic_index", "cached_traffic_index", "vehicle_states", "collision_candidates",
-           "lane_neighbors"]
+           "lane_neighbors", "lane_neighbors_with"]
 
 #: Recent results of :func:`build_traffic_index`, keyed by the tensors they came from.
 _INDEXES: OrderedDict = OrderedDict()
@@ -131,11 +131,13 @@ def vehicle_states(index: TrafficIndex, step_row: Tensor, vehicle: Tensor) -> Tr
     return TrafficState(*(f[entry] for f in index.vehicles))
 
 
-def collision_candidates(index: TrafficIndex, step_row: Tensor, ego_s: Tensor) -> TrafficState:
+def collision_candidates(index: TrafficIndex, step_row: Tensor, ego_s: Tensor,
+                         return_ids: bool = False) -> TrafficState | tuple[TrafficState, Tensor]:
     """Vehicles that may touch the ego: ``2 K`` around its place in the order along the road.
 
     Returns:
-        Their states, fields ``(B, 2 K)`` (absent candidates have ``valid`` False).
+        Their states, fields ``(B, 2 K)`` (absent candidates have ``valid`` False), and with
+        ``return_ids`` their vehicle indices ``(B, 2 K)`` too.
     """
     K, N = index.window, index.N
     s_row = index.s_sorted[step_row]  # (B, N)
@@ -144,8 +146,28 @@ def collision_candidates(index: TrafficIndex, step_row: Tensor, ego_s: Tensor) -
     inside = (pos >= 0) & (pos < N)
     pos = pos.clamp(0, N - 1)
     present = inside & torch.isfinite(s_row.gather(1, pos))
-    cand = vehicle_states(index, step_row, index.order[step_row].gather(1, pos))
-    return cand._replace(valid=cand.valid & present)
+    vehicle = index.order[step_row].gather(1, pos)
+    cand = vehicle_states(index, step_row, vehicle)
+    cand = cand._replace(valid=cand.valid & present)
+    return (cand, vehicle) if return_ids else cand
+
+
+def _lane_places(index: TrafficIndex, step_row: Tensor, ego_s: Tensor, ego_lane: Tensor,
+                 offsets: tuple[int, ...]) -> tuple[Tensor, Tensor]:
+    """The vehicles at ``offsets`` from the ego's place in the orders of the left, own and right
+    lane (0: the lead, -1: the follower, 1 and -2 the next ones out): ``(B, 3, len(offsets))``
+    vehicle indices and whether each is there."""
+    L, M = index.L, index.lane_s.shape[1]
+    lanes = ego_lane[:, None] + torch.arange(-1, 2, device=ego_s.device)  # (B, 3)
+    lane_ok = (lanes >= 0) & (lanes < L)
+    r = step_row[:, None] * L + lanes.clamp(0, L - 1)  # (B, 3)
+    s_rows = index.lane_s[r]  # (B, 3, M)
+    place = (s_rows < ego_s[:, None, None]).sum(-1, keepdim=True)  # (B, 3, 1)
+    pos = place + torch.tensor(offsets, device=ego_s.device)
+    ok = lane_ok[..., None] & (pos >= 0) & (pos < M)
+    pos = pos.clamp(0, M - 1)
+    present = ok & torch.isfinite(s_rows.gather(2, pos))
+    return index.lane_order[r].gather(2, pos), present
 
 
 def lane_neighbors(index: TrafficIndex, step_row: Tensor, ego_s: Tensor,
@@ -158,15 +180,37 @@ def lane_neighbors(index: TrafficIndex, step_row: Tensor, ego_s: Tensor,
     Returns:
         ``(vehicles, present)``: their states, fields ``(B, 6)``, and ``(B, 6)`` bool.
     """
-    L, M = index.L, index.lane_s.shape[1]
+    vehicle, present = _lane_places(index, step_row, ego_s, ego_lane, (0, -1))
+    return vehicle_states(index, step_row, vehicle.reshape(-1, 6)), present.reshape(-1, 6)
+
+
+def lane_neighbors_with(index: TrafficIndex, step_row: Tensor, ego_s: Tensor, ego_lane: Tensor,
+                        moved: TrafficState, moved_id: Tensor) -> tuple[TrafficState, Tensor, Tensor]:
+    """:func:`lane_neighbors` where the vehicles ``moved_id`` ``(B, R)`` (-1: none) are not where
+    their recordings put them but at ``moved`` (fields ``(B, R)``).
+
+    The recorded places give two candidates each way per lane (so that one moved vehicle
+    does not hide the next), the moved vehicles join them in their lanes, and the nearest
+    ahead and behind fill each lane's slots.
+
+    Returns:
+        ``(vehicles, present, vehicle_id)``, fields and both ``(B, 6)``.
+    """
+    B, R = moved_id.shape
+    vehicle, present = _lane_places(index, step_row, ego_s, ego_lane, (0, 1, -1, -2))  # (B, 3, 4)
+    rec = vehicle_states(index, step_row, vehicle.reshape(B, 12))
+    present = present & ~(vehicle[..., None] == moved_id[:, None, None, :]).any(-1)
     lanes = ego_lane[:, None] + torch.arange(-1, 2, device=ego_s.device)  # (B, 3)
-    lane_ok = (lanes >= 0) & (lanes < L)
-    r = step_row[:, None] * L + lanes.clamp(0, L - 1)  # (B, 3)
-    s_rows = index.lane_s[r]  # (B, 3, M)
-    place = (s_rows < ego_s[:, None, None]).sum(-1)  # (B, 3)
-    pos = torch.stack((place, place - 1), dim=-1)  # (B, 3, 2): lead, follower
-    ok = lane_ok[..., None] & (pos >= 0) & (pos < M)
-    pos = pos.clamp(0, M - 1)
-    present = ok & torch.isfinite(s_rows.gather(2, pos))
-    vehicle = index.lane_order[r].gather(2, pos).reshape(-1, 6)
-    return vehicle_states(index, step_row, vehicle), present.reshape(-1, 6)
+    moved_ok = (moved.valid & (moved.lane >= 0))[:, None, :] & (moved.lane[:, None, :] == lanes[:, :, None])
+    cand = TrafficState(*(torch.cat((a.reshape(B, 3, 4), b[:, None, :].expand(B, 3, R)), dim=-1)
+                          for a, b in zip(rec, moved)))
+    ids = torch.cat((vehicle, moved_id[:, None, :].expand(B, 3, R)), dim=-1)
+    ok = torch.cat((present, moved_ok), dim=-1)  # (B, 3, 4 + R)
+    ahead = cand.s >= ego_s[:, None, None]
+    lead_key = torch.where(ok & ahead, cand.s, torch.inf)
+    follow_key = torch.where(ok & ~ahead, cand.s, -torch.inf)
+    lead, follow = lead_key.argmin(-1, keepdim=True), follow_key.argmax(-1, keepdim=True)
+    pick = torch.cat((lead, follow), dim=-1)  # (B, 3, 2): lead, follower per lane
+    there = torch.cat((torch.isfinite(lead_key.gather(2, lead)), torch.isfinite(follow_key.gather(2, follow))), -1)
+    slots = TrafficState(*(f.gather(2, pick).reshape(B, 6) for f in cand))
+    return slots, there.reshape(B, 6), ids.gather(2, pick).reshape(B, 6)
