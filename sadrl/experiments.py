@@ -51,6 +51,13 @@ def load_experiment(name: str) -> dict:
     unknown = set(spec) - {"name", "description", "paper", "sets", "runs", "baselines", "evaluate"}
     if unknown:
         raise ValueError(f"{path}: unknown key(s) {sorted(unknown)}")
+    for label, entry in spec["evaluate"].items():
+        if not isinstance(entry, dict) or "set" not in entry:
+            raise ValueError(f"{path}: evaluate.{label} needs a set")
+        if unknown := set(entry) - EVAL_KEYS:
+            raise ValueError(f"{path}: evaluate.{label}: unknown key(s) {sorted(unknown)}")
+        if not (isinstance(entry.get("reactive", 0), int) and entry.get("reactive", 0) >= 0):
+            raise ValueError(f"{path}: evaluate.{label}.reactive must be a whole number, 0 or more")
     spec.setdefault("name", path.stem)
     return spec
 
@@ -106,22 +113,33 @@ def source_commit() -> str | None:
     return commit.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
 
 
+#: Keys of an entry of ``evaluate``.
+EVAL_KEYS = {"set", "split", "kinds", "count", "reactive"}
+
+
 def _eval_banks(spec: dict, folders: dict[str, Path]) -> dict:
-    """``{label: bank}`` for the experiment's evaluation sets (``set``, ``split``, ``kinds``, ``count``)."""
+    """``{label: (bank, env config)}`` for the experiment's evaluation sets (``set``, ``split``, ``kinds``,
+    ``count``; ``reactive``: followers that would drive into the ego switch to IDM, up to that many per
+    episode, :mod:`sadrl.envs.reactive`; 0 or absent: open-loop replay)."""
+    from sadrl.envs.config import HighwayConfig
+    from sadrl.envs.reactive import ReactiveConfig
     from sadrl.scenarios.cache import load_set
 
     banks = {}
     for label, e in spec["evaluate"].items():
         bank = load_set(folders[e["set"]], e.get("split", "test"), kinds=e.get("kinds"))
-        banks[label] = bank[: int(e["count"])] if e.get("count") else bank
+        config = HighwayConfig(reactive=ReactiveConfig(vehicles=int(e.get("reactive", 0))))
+        banks[label] = (bank[: int(e["count"])] if e.get("count") else bank, config)
     return banks
 
 
-def _figures(policy, hierarchical: bool, bank) -> dict:
+def _figures(policy, hierarchical: bool, bank_config: tuple) -> dict:
     from sadrl.evaluate import evaluate
 
-    result = evaluate(policy, bank, hierarchical=hierarchical)
-    return {"scenarios": result.episodes, "G": 100.0 * result.goal_rate, "shares": dict(result.shares)}
+    bank, config = bank_config
+    result = evaluate(policy, bank, hierarchical=hierarchical, config=config)
+    return {"scenarios": result.episodes, "G": 100.0 * result.goal_rate, "shares": dict(result.shares),
+            "at_fault": result.at_fault_share}
 
 
 def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments", only: list[str] | None = None,
@@ -153,7 +171,7 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
 
     # Baselines, once per evaluation set.
     results["baselines_commit"] = commit
-    results["baselines"] = {b: {label: _figures(*load_policy(b, bank), bank) for label, bank in banks.items()}
+    results["baselines"] = {b: {label: _figures(*load_policy(b, bank[0]), bank) for label, bank in banks.items()}
                             for b in spec.get("baselines", [])}
     save()
     for run in spec["runs"]:
@@ -179,7 +197,7 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
             atomic_write_text(out / "configs" / f"{_slug(label)}-seed{seed}.yaml", text)
             evals = {}
             for ev_label, bank in banks.items():
-                evals[ev_label] = _figures(*load_policy(str(cfg.checkpoint.path), bank), bank)
+                evals[ev_label] = _figures(*load_policy(str(cfg.checkpoint.path), bank[0]), bank)
             results["runs"][key] = {"label": label, "algo": algo, "seed": seed, "frames": int(last["frames"]),
                                     "wall_s": wall, "commit": commit, "config": text, "eval": evals,
                                     "train_shares": {k[len("train/share_"):]: v for k, v in last.items()

@@ -216,6 +216,31 @@ def real_road_table() -> str:
     return "\n".join(lines)
 
 
+def reactive_table() -> str:
+    """``scripts/reactive_replay.py``'s rows: each policy and set with open-loop replay and with reactive followers."""
+    f = ROOT / "results" / "real-road" / "reactive.json"
+    if not f.exists():
+        return "_No results yet: run `python scripts/reactive_replay.py --sets SET ...`._"
+    data = json.loads(f.read_text())
+    by = {(r["policy"], r["set"], r["reactive"]): r for r in data["rows"]}
+    pct = lambda r, k: f"{100 * r[k]:.1f}"  # noqa: E731
+    lines = ["| policy | set | egos | G, replay | G, reactive | collision, replay | collision, reactive "
+             "| at fault, replay | at fault, reactive | time-out, replay | time-out, reactive |",
+             "|---|---|---:|" + "---:|" * 8]
+    for (policy, name, slots), r in by.items():
+        if slots:
+            continue
+        q = by[policy, name, data["slots"]]
+        lines.append(f"| {policy} | `{name}` | {r['scenarios']} | {r['G_percent']:.1f} | {q['G_percent']:.1f} "
+                     f"| {pct(r, 'collision')} | {pct(q, 'collision')} | {pct(r, 'collision_at_fault')} "
+                     f"| {pct(q, 'collision_at_fault')} | {pct(r, 'timeout')} | {pct(q, 'timeout')} |")
+    m = data["machine"]
+    lines.append("")
+    lines.append(f"Shares in %; reactive: up to {data['slots']} followers per episode switch to IDM. "
+                 f"Command: `{m['command']}` ({data['seconds']:.0f} s on {m['cpu']}).")
+    return "\n".join(lines)
+
+
 def a2c_bench_table() -> str:
     """``scripts/bench_a2c.py``'s rows: ``results/bench/a2c-cpu.json``, then those of ``a2c-cpu-<commit>.json``."""
     files = sorted((ROOT / "results" / "bench").glob("a2c-cpu*.json"), key=lambda f: (f.stem != "a2c-cpu", f.name))
@@ -305,7 +330,7 @@ TABLES = {"learner": lambda: learner_table(drop=("real",), note=BEFORE_RETIMING)
           "learner-features": lambda: learner_table("safety", ("current", "defaults")),
           "learner-scale": lambda: learner_table("scale", ("current", "defaults")),
           "learner-shield": lambda: learner_table("shield"),
-          "learner-cutout": lambda: learner_table("cutout", ("shield", "defaults: 1 s, 256x8, following-distance rule")), "real-road": real_road_table, "bench-a2c": a2c_bench_table, "bench-env": lambda: bench_table("env"), "default-set": default_set_table,
+          "learner-cutout": lambda: learner_table("cutout", ("shield", "defaults: 1 s, 256x8, following-distance rule")), "real-road": real_road_table, "reactive": reactive_table, "bench-a2c": a2c_bench_table, "bench-env": lambda: bench_table("env"), "default-set": default_set_table,
           "bench-stack": lambda: bench_table("stack"), "baselines": baselines_table, "bench-evaluate": evaluate_table,
           "bench-build": build_table, "bench-bare-loop": bare_loop_table}
 

@@ -59,6 +59,12 @@ def test_every_shipped_experiment_config_loads_and_a_bad_one_is_named(tmp_path, 
     assert "unknown key(s) ['epochs']" in capsys.readouterr().err
     assert main(["experiment", "nonsense"]) == 1
     assert "experiment 'nonsense'" in capsys.readouterr().err
+    for entry, message in (("{set: a, reactive: -1}", "evaluate.x.reactive must be a whole number"),
+                           ("{set: a, reactiv: 2}", "evaluate.x: unknown key(s) ['reactiv']"),
+                           ("{split: test}", "evaluate.x needs a set")):
+        bad.write_text(f"runs: []\nevaluate: {{x: {entry}}}\n")
+        assert main(["experiment", str(bad), "--out", str(tmp_path)]) == 1
+        assert message in capsys.readouterr().err
 
 
 def test_an_experiment_takes_set_folders_and_recordings_and_records_its_commit(tmp_path, monkeypatch, capsys):
@@ -85,9 +91,18 @@ baselines: [maintain]
 evaluate:
   B: {{set: mine}}
   real-road: {{set: real}}
+  real-road, reactive: {{set: real, reactive: 3}}
 runs: []
 """)
+    import sadrl.evaluate
+
+    seen, evaluate = [], sadrl.evaluate.evaluate
+    monkeypatch.setattr(sadrl.evaluate, "evaluate", lambda *a, **k: seen.append(k["config"]) or evaluate(*a, **k))
     results = run_experiment(str(spec), out_root=tmp_path / "results", stream=None)
+    assert [c.reactive.vehicles for c in seen] == [0, 0, 3]  # each set's env, in order
+    figures = results["baselines"]["maintain"]
+    assert figures["real-road, reactive"]["scenarios"] == figures["real-road"]["scenarios"]
+    assert all(0.0 <= f["at_fault"] <= f["shares"]["collision"] for f in figures.values())
     assert results["baselines"]["maintain"]["B"]["scenarios"] == 1
     real = json.loads((tmp_path / "data" / "experiments" / "real" / "manifest.json").read_text())
     assert real["kind"] == "real-road" and real["max_speed_change"] == 8

@@ -163,7 +163,7 @@ def _lane_places(index: TrafficIndex, step_row: Tensor, ego_s: Tensor, ego_lane:
     r = step_row[:, None] * L + lanes.clamp(0, L - 1)  # (B, 3)
     s_rows = index.lane_s[r]  # (B, 3, M)
     place = (s_rows < ego_s[:, None, None]).sum(-1, keepdim=True)  # (B, 3, 1)
-    pos = place + torch.tensor(offsets, device=ego_s.device)
+    pos = torch.cat([place + k for k in offsets], dim=-1)
     ok = lane_ok[..., None] & (pos >= 0) & (pos < M)
     pos = pos.clamp(0, M - 1)
     present = ok & torch.isfinite(s_rows.gather(2, pos))
