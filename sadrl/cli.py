@@ -261,7 +261,11 @@ def _watch(args: argparse.Namespace) -> int:
         raise UserError(f"--scenario {args.scenario} --grid {args.grid}: {folder.name}/{args.split} has {S} scenarios "
                         f"(indices 0 to {S - 1})")
     policy = _option_policy(args.policy, bank, "watch")
-    episodes, ended = record_episodes(policy, bank, picks, device=args.device, every=args.every)
+    from sadrl.envs.config import HighwayConfig
+    from sadrl.envs.reactive import ReactiveConfig
+
+    episodes, ended = record_episodes(policy, bank, picks, device=args.device, every=args.every,
+                                      config=HighwayConfig(reactive=ReactiveConfig(vehicles=args.reactive)))
     frames = tile(episodes, args.columns) if len(episodes) > 1 else episodes[0]
     try:
         write_video(frames, out, fps=10.0 / args.every)
@@ -340,6 +344,8 @@ def build_parser() -> argparse.ArgumentParser:
     watch.add_argument("--columns", type=_POSITIVE, default=None, help="columns of the grid (default: 1 up to 3, else 2)")
     watch.add_argument("--every", type=_POSITIVE, default=1, help="keep every k-th frame (smaller files)")
     watch.add_argument("--device", type=_device, default="cpu", help="torch device, e.g. cpu or cuda")
+    watch.add_argument("--reactive", type=_COUNT, default=0, metavar="N",
+                       help="followers that would drive into the ego switch to IDM, up to N at once (default 0: replay)")
     watch.add_argument("-o", "--output", required=True, help="the video to write: .gif, or .mp4 (needs moviepy)")
     watch.set_defaults(func=_watch)
     plot = sub.add_parser("plot", help="training curves of CSV runs: termination shares per seed and over seeds")

@@ -72,12 +72,12 @@ def record_episodes(policy: TensorDictModuleBase, bank: ScenarioBank, scenarios:
                                    bool(nxt["shield_intervened"][i]), int(nxt["shield_interventions"][i]))
                 if step % every == 0:
                     frames[i].append(renderers[i].frame(int(td["state", "t"][i]), ego_pose(td["state"], i, config),
-                                                        text))
+                                                        text, base.moved_vehicles(td["state"], i)))
                 if bool(nxt["done"][i]):
                     reason = Termination(int(nxt["termination"][i])).label
                     ended[i] = reason
                     frames[i].append(renderers[i].frame(int(nxt["state", "t"][i]), ego_pose(nxt["state"], i, config),
-                                                        f"{text} | {reason.upper()}"))
+                                                        f"{text} | {reason.upper()}", base.moved_vehicles(nxt["state"], i)))
             if all(ended):
                 break
             td = step_mdp(td, keep_other=True)

@@ -107,6 +107,21 @@ def test_evaluate_baselines_and_a_checkpoint_writes_markdown_and_csv(tmp_path, c
     assert out.with_suffix(".md").exists()
     assert main(["evaluate", "nonsense", "--sets", str(tmp_path / "set"), "--out", str(out)]) == 1
     assert "policy 'nonsense'" in capsys.readouterr().err
+    # --reactive reaches the env: the same set with reactive followers, and a count below 0 is refused.
+    import sadrl.evaluation_report as report
+
+    seen, evaluate_sets = [], report.evaluate_sets
+    def spy(*a, **k):
+        seen.append(k["config"].reactive.vehicles)
+        return evaluate_sets(*a, **k)
+    report.evaluate_sets = spy
+    try:
+        assert main(["evaluate", "maintain", "--sets", str(tmp_path / "set"), "--out", str(out), "--reactive", "2"]) == 0
+    finally:
+        report.evaluate_sets = evaluate_sets
+    assert seen == [2] and "| maintain | set/test/A | 2 |" in capsys.readouterr().out
+    assert main(["evaluate", "maintain", "--reactive", "-1"]) == 2
+    assert "argument --reactive: must be at least 0, got -1" in capsys.readouterr().err
 
 
 def test_evaluation_reports_its_progress_in_episodes(monkeypatch):

@@ -168,3 +168,31 @@ def test_bad_settings_are_refused():
         ReactiveConfig(vehicles=-1)
     with pytest.raises(ValueError, match="switch_decel"):
         ReactiveConfig(switch_decel=0.0)
+
+
+def test_the_video_draws_a_reactive_follower_where_it_is():
+    from sadrl.envs.render import TRAFFIC_RGB, EgoPose, FrameStyle, world_to_pixels
+    from sadrl.watch import record_episodes
+
+    sc, style = follower_behind(gap=25.0, horizon=100), FrameStyle(text=False)
+    policy, off = ConstantOption("keep_lane/brake"), ShieldConfig(enabled=False)
+    reactive, _ = record_episodes(policy, bank(sc), [0], config=HighwayConfig(reactive=ReactiveConfig(vehicles=1)),
+                                  shield=off, style=style)
+    replayed, _ = record_episodes(policy, bank(sc), [0], shield=off, style=style)
+    # The step the replayed follower hits the ego: the ego drove the same in both episodes up to there.
+    t = len(replayed[0]) - 1
+    out, env = run(sc, lambda _: -3.5, reactive=1, steps=t)
+    state = out[-1]["state"]
+    assert int(state["t"]) == t
+    yaw = float(state["ego", "yaw"])
+    ego = EgoPose(float(state["ego", "x"]) + env.config.vehicle.b * math.cos(yaw), float(state["ego", "y"]), yaw, 0.0)
+
+    def pixel(frame, x, y):
+        col, row = (int(round(float(c))) for c in world_to_pixels(x, y, ego, style))
+        return tuple(frame[row, col])
+
+    moved = env.moved_vehicles(state, 0)[0]
+    recorded = float(env.bank.veh_x[0, 0, t]), float(env.bank.veh_y[0, 0, t])
+    assert moved[0] < recorded[0] - 8.0  # it lags its recording by more than a car length
+    assert pixel(reactive[0][t], *moved[:2]) == TRAFFIC_RGB and pixel(replayed[0][t], *moved[:2]) != TRAFFIC_RGB
+    assert pixel(replayed[0][t], *recorded) == TRAFFIC_RGB and pixel(reactive[0][t], *recorded) != TRAFFIC_RGB
