@@ -471,3 +471,23 @@ def test_the_progress_bar_shows_frames_elapsed_and_eta(monkeypatch):
     assert rates["time/frames_per_s"] > 0 and set(rates) == {"time/frames_per_s", "time/frames_per_s_recent"}
     assert "600/1.00k" in text and re.search(r"\d\d:\d\d<\d\d:\d\d", text)  # elapsed < remaining
     assert "goal (train) 25.0%" in text and "G (test) 50.0%" in text
+
+
+def test_normalised_advantages_have_mean_0_and_std_1_and_change_the_actors_update(tmp_path):
+    from tensordict import TensorDict
+
+    from sadrl.trainers.updates import normalize_advantage
+
+    td = TensorDict({"advantage": torch.tensor([[1.0], [2.0], [3.0], [6.0]])}, batch_size=[4])
+    a = normalize_advantage(td)["advantage"][:, 0]
+    # mean 3, sample std sqrt(((-2)^2 + 1 + 0 + 9) / 3) = sqrt(14 / 3)
+    torch.testing.assert_close(a, (torch.tensor([1.0, 2.0, 3.0, 6.0]) - 3.0) / (14 / 3) ** 0.5)
+    one = TensorDict({"advantage": torch.tensor([[0.4]])}, batch_size=[1])
+    assert float(normalize_advantage(one)["advantage"]) == pytest.approx(0.4)  # one decision: as it was
+    actors = {}
+    for on in ("false", "true"):
+        (tmp_path / on).mkdir()
+        train(config(tmp_path / on, "collector.total_frames=640", "logger.backend=none",
+                     f"loss.normalize_advantage={on}"))
+        actors[on] = load_checkpoint(tmp_path / on / "a2c.pt")["actor"]
+    assert any(not torch.equal(a, b) for a, b in zip(actors["false"].values(), actors["true"].values()))

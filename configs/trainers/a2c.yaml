@@ -11,6 +11,7 @@ loss:
   entropy_coeff: 0.01
   critic_coeff: 0.5
   critic_steps: decisions # decisions: the critic learns at decision steps like the actor | all: at every step
+  normalize_advantage: false # true: each batch's advantages scaled to mean 0, std 1 before the policy gradient
 optim:
   lr: 0.0007
   max_grad_norm: 0.5

@@ -25,7 +25,7 @@ from sadrl.trainers.progress import Progress
 from sadrl.trainers.returns import decision_advantages
 from sadrl.trainers.run_logging import EpisodeStats, close_run, log_metrics, open_run, policy_statistics
 from sadrl.trainers.setup import make_collector, scenario_banks, start, test_kinds, train_env
-from sadrl.trainers.updates import decision_steps, gradient_step, shuffled_minibatches
+from sadrl.trainers.updates import decision_steps, gradient_step, normalize_advantage, shuffled_minibatches
 
 __all__ = ["main"]
 
@@ -74,6 +74,8 @@ def main(cfg: DictConfig | A2CConfig) -> dict:
         # step (the value of going on with the running option), where unfinished options bootstrap.
         decision_advantages(batch, critic, cfg.loss.gamma, cfg.loss.gae_lambda)
         steps, decisions = decision_steps(batch)
+        if cfg.loss.normalize_advantage:
+            normalize_advantage(decisions)
         count = decisions.shape[0]  # (a tensordict's numel() is 1 where it is empty)
         scalars = {"train/decisions": count}
         if count:  # none where every option ran on: nothing to learn from

@@ -268,6 +268,8 @@ class A2CLossConfig:
         gae_lambda: GAE's lambda per decision.
         entropy_coeff, critic_coeff: weights of the entropy bonus and the critic loss.
         critic_steps: decisions (the critic learns where the actor does) or all (at every step).
+        normalize_advantage: scale each batch's advantages at its decisions to mean 0 and standard
+            deviation 1 before the policy gradient (:func:`sadrl.trainers.updates.normalize_advantage`).
     """
 
     gamma: float = MISSING
@@ -275,6 +277,7 @@ class A2CLossConfig:
     entropy_coeff: float = MISSING
     critic_coeff: float = MISSING
     critic_steps: CriticSteps = MISSING
+    normalize_advantage: bool = False
 
     def __post_init__(self):
         _at_least(self, 0.0, "gamma", "gae_lambda", "entropy_coeff", "critic_coeff")

@@ -6,7 +6,7 @@ import torch
 from tensordict import TensorDictBase
 from torch import Tensor
 
-__all__ = ["decision_steps", "shuffled_minibatches", "gradient_step"]
+__all__ = ["decision_steps", "normalize_advantage", "shuffled_minibatches", "gradient_step"]
 
 
 def decision_steps(batch: TensorDictBase) -> tuple[TensorDictBase, TensorDictBase]:
@@ -15,6 +15,17 @@ def decision_steps(batch: TensorDictBase) -> tuple[TensorDictBase, TensorDictBas
     steps = batch.reshape(-1)
     decision = steps.get("decision", None)
     return steps, (steps if decision is None else steps[decision])
+
+
+def normalize_advantage(decisions: TensorDictBase, key: str = "advantage") -> TensorDictBase:
+    """Shift and scale the ``key`` entry of ``decisions`` (a batch's decision steps) to mean 0 and
+    standard deviation 1, in place (PPO's per-batch normalisation): the policy gradient then keeps its
+    size whatever the scale of the returns, against a fixed entropy bonus. Fewer than two decisions
+    stay as they are."""
+    a = decisions.get(key)
+    if a.numel() >= 2:
+        decisions.set(key, (a - a.mean()) / a.std().clamp_min(1e-8))
+    return decisions
 
 
 def shuffled_minibatches(decisions: int, steps: int, size: int, device) -> list[tuple[Tensor, Tensor]]:
