@@ -7,52 +7,10 @@ import sys
 from pathlib import Path
 
 from sadrl import __version__
+from sadrl.arguments import COUNT, POSITIVE, Parser, device, share
 from sadrl.errors import UsageError, UserError, report, run_main
 
 __all__ = ["main", "build_parser"]
-
-
-class _Parser(argparse.ArgumentParser):
-    """Reports a command line that does not parse as one line (a :class:`UsageError`), not usage and exit."""
-
-    def error(self, message: str):
-        raise UsageError(f"{message} (see {self.prog} --help)")
-
-
-def _int_at_least(least: int):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if value < least:
-            raise argparse.ArgumentTypeError(f"must be at least {least}, got {value}")
-        return value
-
-    return parse
-
-
-_POSITIVE, _COUNT = _int_at_least(1), _int_at_least(0)
-
-
-def _share(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"must lie in [0, 1], got {value:g}")
-    return value
-
-
-def _device(text: str) -> str:
-    from sadrl.devices import available_device
-
-    try:
-        available_device(text)
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(str(e)) from None
-    return text
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -294,7 +252,7 @@ def _experiment(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="sadrl", description=__doc__,
+    parser = Parser(prog="sadrl", description=__doc__,
                      epilog="A user error (a missing file, a bad value) ends with one line on stderr and exit "
                             "status 1 (2 for the command line); --debug or SADRL_DEBUG=1 shows its traceback.")
     parser.add_argument("--version", action="version", version=f"sadrl {__version__}")
@@ -303,15 +261,15 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="throughput benchmarks (figures, not tests)")
     bench_sub = bench.add_subparsers(dest="what", required=True)
     env = bench_sub.add_parser("env", help="env-steps/s of env.rollout with random controls")
-    env.add_argument("--batch", type=_POSITIVE, nargs="+", default=[1, 256, 4096, 16384], help="batch sizes B")
+    env.add_argument("--batch", type=POSITIVE, nargs="+", default=[1, 256, 4096, 16384], help="batch sizes B")
     stack = bench_sub.add_parser("stack", help="env-steps/s of the hierarchical stack: policy, pilot, shield, env")
-    stack.add_argument("--batch", type=_POSITIVE, nargs="+", default=[256, 4096], help="batch sizes B")
+    stack.add_argument("--batch", type=POSITIVE, nargs="+", default=[256, 4096], help="batch sizes B")
     stack.add_argument("--policy", choices=["actor", "rule"], default="actor", help="high-level policy")
     for what in (env, stack):
-        what.add_argument("--vehicles", type=_COUNT, default=24, help="other vehicles per scenario")
-        what.add_argument("--steps", type=_POSITIVE, default=None, help="rollout length per row")
-        what.add_argument("--device", type=_device, default="cpu", help="torch device, e.g. cpu or cuda")
-        what.add_argument("--threads", type=_POSITIVE, default=1, help="torch threads (default 1)")
+        what.add_argument("--vehicles", type=COUNT, default=24, help="other vehicles per scenario")
+        what.add_argument("--steps", type=POSITIVE, default=None, help="rollout length per row")
+        what.add_argument("--device", type=device, default="cpu", help="torch device, e.g. cpu or cuda")
+        what.add_argument("--threads", type=POSITIVE, default=1, help="torch threads (default 1)")
         what.add_argument("--no-compile", action="store_true", help="run the step eagerly")
         what.add_argument("--json", default=None, help="also write the rows to this JSON file")
         what.set_defaults(func=_bench)
@@ -321,11 +279,11 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--sets", nargs="+", default=["default"], help="scenario set folders (default: the embedded set)")
     ev.add_argument("--split", default="test", help="split to evaluate (default: test)")
     ev.add_argument("--out", default="results/evaluation", help="writes OUT.md and OUT.csv")
-    ev.add_argument("--batch", type=_POSITIVE, default=4096, help="sub-envs run at once, rows of policies x scenarios")
-    ev.add_argument("--threads", type=_POSITIVE, default=1, help="torch threads (default 1: more rarely pay here)")
+    ev.add_argument("--batch", type=POSITIVE, default=4096, help="sub-envs run at once, rows of policies x scenarios")
+    ev.add_argument("--threads", type=POSITIVE, default=1, help="torch threads (default 1: more rarely pay here)")
     ev.add_argument("--compile", action="store_true", help="compile the step (takes minutes; pays for large sets only)")
-    ev.add_argument("--device", type=_device, default="cpu", help="torch device, e.g. cpu or cuda")
-    ev.add_argument("--reactive", type=_COUNT, default=0, metavar="N",
+    ev.add_argument("--device", type=device, default="cpu", help="torch device, e.g. cpu or cuda")
+    ev.add_argument("--reactive", type=COUNT, default=0, metavar="N",
                     help="followers that would drive into the ego switch to IDM, up to N at once per episode "
                          "(default 0: open-loop replay, as in the paper)")
     ev.set_defaults(func=_evaluate)
@@ -339,12 +297,12 @@ def build_parser() -> argparse.ArgumentParser:
     watch.add_argument("--set", default="default", help="a scenario set folder (default: the embedded set)")
     watch.add_argument("--split", default="test", help="split (default: test)")
     watch.add_argument("--kinds", nargs="+", default=None, help="only these scenario types of the set, e.g. cutout")
-    watch.add_argument("--scenario", type=_COUNT, default=0, help="index of the scenario in the split (default 0)")
-    watch.add_argument("--grid", type=_POSITIVE, default=1, help="tile this many scenarios from --scenario on")
-    watch.add_argument("--columns", type=_POSITIVE, default=None, help="columns of the grid (default: 1 up to 3, else 2)")
-    watch.add_argument("--every", type=_POSITIVE, default=1, help="keep every k-th frame (smaller files)")
-    watch.add_argument("--device", type=_device, default="cpu", help="torch device, e.g. cpu or cuda")
-    watch.add_argument("--reactive", type=_COUNT, default=0, metavar="N",
+    watch.add_argument("--scenario", type=COUNT, default=0, help="index of the scenario in the split (default 0)")
+    watch.add_argument("--grid", type=POSITIVE, default=1, help="tile this many scenarios from --scenario on")
+    watch.add_argument("--columns", type=POSITIVE, default=None, help="columns of the grid (default: 1 up to 3, else 2)")
+    watch.add_argument("--every", type=POSITIVE, default=1, help="keep every k-th frame (smaller files)")
+    watch.add_argument("--device", type=device, default="cpu", help="torch device, e.g. cpu or cuda")
+    watch.add_argument("--reactive", type=COUNT, default=0, metavar="N",
                        help="followers that would drive into the ego switch to IDM, up to N at once (default 0: replay)")
     watch.add_argument("-o", "--output", required=True, help="the video to write: .gif, or .mp4 (needs moviepy)")
     watch.set_defaults(func=_watch)
@@ -363,18 +321,18 @@ def build_parser() -> argparse.ArgumentParser:
     build.add_argument("--from", dest="from_dir", default=None, help="extract real-road scenarios from the "
                        "CommonRoad recordings (.xml, .xml.gz) in this folder (split by recording)")
     build.add_argument("--out", default=None, help="the set's folder (default: NAME)")
-    build.add_argument("--train", type=_COUNT, default=None, help="train scenarios per type (paper: 1000)")
-    build.add_argument("--test", type=_COUNT, default=None, help="test scenarios per type (paper: 200)")
-    build.add_argument("--test-share", type=_share, default=0.15, help="share of recordings for test (--from)")
+    build.add_argument("--train", type=COUNT, default=None, help="train scenarios per type (paper: 1000)")
+    build.add_argument("--test", type=COUNT, default=None, help="test scenarios per type (paper: 200)")
+    build.add_argument("--test-share", type=share, default=0.15, help="share of recordings for test (--from)")
     build.add_argument("--strict", action="store_true",
                        help="--from: stop at a recording that does not read (default: skip it, naming it on stderr "
                             "and in the manifest)")
     build.add_argument("--max-speed-change", type=float, default=None,
                        help="--from: only egos whose recorded speed varies by at most this many m/s (free flow)")
     build.add_argument("--seed", type=int, default=0)
-    build.add_argument("--easy-share", type=_share, default=0.0,
+    build.add_argument("--easy-share", type=share, default=0.0,
                        help="a set with easy scenarios (WES): this share of each critical type solved by maintain")
-    build.add_argument("--workers", type=_POSITIVE, default=None,
+    build.add_argument("--workers", type=POSITIVE, default=None,
                        help="processes building the (split, type) parts side by side (default: one per core)")
     build.add_argument("--overwrite", action="store_true", help="replace an existing set")
     build.set_defaults(func=_build)

@@ -20,6 +20,7 @@ experiment continues where it stopped.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import time
@@ -248,7 +249,34 @@ def write_table(results: dict, path: Path) -> Path:
               "(exploring) policy's share of goals over the last 500 training episodes at the end of training. "
               "Test scenarios per set: " + ", ".join(f"{s} {n[s]}" for s in sets) + ". "
               f"Machine: {m['cpu']}, {m['cores']} cores, torch {m['torch']}; command `{m['command']}`."]
+    rows = [(b, [per_set]) for b, per_set in results.get("baselines", {}).items()]
+    rows += [(label, [r["eval"] for r in runs if r["label"] == label]) for label in labels]
+    lines += ["", "Collisions (%, mean over seeds; in brackets the part the ego was at fault in, where recorded) "
+              "and G's 95 % interval (Wilson, over the episodes of all seeds together):", "",
+              "| policy | " + " | ".join(f"{s}: collisions | {s}: G interval" for s in sets) + " |",
+              "|---|" + "---:|---:|" * len(sets)]
+    for label, evals in rows:
+        cells = []
+        for s in sets:
+            figs = [e[s] for e in evals]
+            coll = sum(100 * f["shares"]["collision"] for f in figs) / len(figs)
+            fault = [100 * f["at_fault"] for f in figs if "at_fault" in f]
+            goals = round(sum(f["G"] * f["scenarios"] / 100 for f in figs))
+            lo, hi = wilson_interval(goals, sum(f["scenarios"] for f in figs))
+            cells.append(f"{coll:.1f}" + (f" ({sum(fault) / len(fault):.1f})" if len(fault) == len(figs) else "")
+                         + f" | {100 * lo:.0f}-{100 * hi:.0f}")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson's score interval of a binomial share (95 % for ``z = 1.96``); ``(0, 1)`` without trials."""
+    if trials == 0:
+        return 0.0, 1.0
+    p, z2 = successes / trials, z * z
+    centre = (p + z2 / (2 * trials)) / (1 + z2 / trials)
+    half = z * math.sqrt(p * (1 - p) / trials + z2 / (4 * trials * trials)) / (1 + z2 / trials)
+    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def _curves(out: Path) -> None:

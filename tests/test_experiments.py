@@ -116,3 +116,33 @@ runs: []
     assert main(["experiment", str(spec), "--out", str(tmp_path / "results")]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "sets.mine.path:" in err and "not a scenario set folder" in err
+
+
+def test_wilson_interval_is_the_hand_computation():
+    from sadrl.experiments import wilson_interval
+
+    # 8 of 10, z = 1.96: centre (0.8 + 0.19208) / 1.38416, half 1.96 sqrt(0.016 + 0.009604) / 1.38416
+    lo, hi = wilson_interval(8, 10)
+    assert lo == pytest.approx(0.71674 - 0.22658, abs=1e-4) and hi == pytest.approx(0.71674 + 0.22658, abs=1e-4)
+    assert wilson_interval(0, 50)[0] == 0.0 and wilson_interval(50, 50)[1] == 1.0 and wilson_interval(0, 0) == (0, 1)
+
+
+def test_the_table_gives_collisions_at_fault_and_the_interval_of_g(tmp_path):
+    from sadrl.experiments import write_table
+
+    fig = lambda g, coll, fault: {"scenarios": 10, "G": g, "shares": {"collision": coll}, "at_fault": fault}  # noqa: E731
+    results = {"machine": {"cpu": "x", "cores": 2, "torch": "t", "command": "c"},
+               "baselines": {"maintain": {"A": fig(0.0, 1.0, 0.0)}},
+               "runs": {f"P / seed {k}": {"label": "P", "seed": k, "frames": 1, "wall_s": 60.0, "train_shares": {},
+                                          "eval": {"A": fig(g, c, f)}}
+                        for k, (g, c, f) in enumerate([(80.0, 0.2, 0.1), (90.0, 0.0, 0.0)])}}
+    text = write_table(results, tmp_path / "t.md").read_text()
+    assert "| maintain | 100.0 (0.0) | 0-28 |" in text
+    lo, hi = wilson_interval_pct(17, 20)
+    assert f"| P | 10.0 (5.0) | {lo}-{hi} |" in text  # 17 goals in 20 episodes
+
+
+def wilson_interval_pct(k, n):
+    from sadrl.experiments import wilson_interval
+
+    return tuple(f"{100 * v:.0f}" for v in wilson_interval(k, n))

@@ -28,9 +28,9 @@ from sadrl.envs.render import FrameStyle, StateRenderer
 from sadrl.envs.road import (
     Road, cached_lane_coordinates, offsets_on_lanes, project_onto_lanes, project_points, tracking_window,
 )
-from sadrl.envs.state import EgoState, HighwayState, TrafficState
+from sadrl.envs.state import EgoState, HighwayState
 from sadrl.envs import reactive as rx
-from sadrl.envs.traffic import cached_traffic_index, collision_candidates, lane_neighbors, lane_neighbors_with
+from sadrl.envs.traffic import cached_traffic_index, collision_candidates, lane_neighbors
 
 __all__ = ["HighwayEnv"]
 
@@ -158,12 +158,9 @@ class HighwayEnv(EnvBase):
             t=Unbounded(shape=B, dtype=torch.long, device=self.device),
             scenario=Unbounded(shape=B, dtype=torch.long, device=self.device),
             hint=Unbounded(shape=(*B, L), dtype=torch.long, device=self.device),
+            **({"reactive": rx.slots_spec(B, R, self.device)} if (R := self.config.reactive.vehicles) else {}),
             shape=B, device=self.device,
         )
-        if (R := self.config.reactive.vehicles) > 0:
-            state["reactive"] = Composite(
-                vehicle=Unbounded(shape=(*B, R), dtype=torch.long, device=self.device),
-                tau=Unbounded(shape=(*B, R), **f32), v=Unbounded(shape=(*B, R), **f32), shape=B, device=self.device)
         self.observation_spec = Composite(
             observation=Composite(
                 ego=Unbounded(shape=(*B, len(ob.EGO_FEATURES)), **f32),
@@ -242,21 +239,13 @@ class HighwayEnv(EnvBase):
         (TorchRL's ``PixelRenderTransform(pass_tensordict=True)`` does)."""
         if getattr(self, "_renderer", None) is None or (style is not None and style != self._renderer.style):
             self._renderer = StateRenderer(self.bank, self.config, style)
-        state = tensordict["state"]
-        rows = range(self.batch_size[0]) if index is None else [index]
+        state, rows = tensordict["state"], range(self.batch_size[0]) if index is None else [index]
         frames = [self._renderer.frame(state, i, text, moved=self.moved_vehicles(state, i)) for i in rows]
         return np.stack(frames) if index is None else frames[0]
 
     def moved_vehicles(self, state: TensorDictBase, i: int) -> dict[int, tuple[float, float, float]]:
-        """Where the reactive vehicles of sub-env ``i`` are in ``state`` (its ``"state"`` entry):
-        ``{vehicle: (x, y, yaw)}`` of their centres, empty in open-loop replay."""
-        if "reactive" not in state.keys():
-            return {}
-        slots = state["reactive"][i : i + 1]
-        pose = rx.recorded_at(self._traffic, state["scenario"][i : i + 1], slots["vehicle"], slots["tau"])
-        yaw = torch.atan2(pose.sin_yaw, pose.cos_yaw)
-        return {int(n): (float(pose.x[0, k]), float(pose.y[0, k]), float(yaw[0, k]))
-                for k, n in enumerate(slots["vehicle"][0].tolist()) if n >= 0}
+        """``{vehicle: (x, y, yaw)}``: the reactive vehicles of sub-env ``i`` in an env ``state`` (empty if none)."""
+        return rx.moved_poses(self._traffic, state, i)
 
     # ------------------------------------------------------------- simulation
     def _evaluate(self, scen: Tensor, t: Tensor, ego: EgoState, accel: Tensor, hint: Tensor,
@@ -265,8 +254,7 @@ class HighwayEnv(EnvBase):
 
         ``accel`` ``(B,)`` is the last step's realised acceleration [m/s^2]; ``hint`` ``(B, L)``
         holds a segment of each lane near the ego; ``window`` the offsets around it to search
-        for the centre's closest segment; ``reactive`` the reactive slots at the last step
-        (None in open-loop replay), moved here to step ``t``.
+        for the centre's closest segment; ``reactive`` the last step's reactive slots (or None).
         """
         vp, bank, L = self.config.vehicle, self.bank, self.bank.num_lanes
         psi, v = ego.yaw, ego.v
@@ -299,19 +287,10 @@ class HighwayEnv(EnvBase):
         if reactive is None:
             cand = collision_candidates(self._traffic, step_row, ego_s)  # fields (B, 2K)
             nb_veh, nb_present = lane_neighbors(self._traffic, step_row, ego_s, lane)
-        else:
-            # Reactive followers drive on from their last state; the recording of each stays out.
-            reactive, moved = rx.advance(reactive, self._traffic, scen, t, ego_s, ego_d, v, bank.dt[scen],
-                                         vp.length, vp.width, self.config.reactive)
-            cand, cand_id = collision_candidates(self._traffic, step_row, ego_s, return_ids=True)
-            away = (cand_id[..., None] == reactive.vehicle[:, None, :]).any(-1)
-            cand = TrafficState(*(torch.cat(f, dim=1) for f in zip(cand._replace(valid=cand.valid & ~away), moved)))
-            nb_veh, nb_present, nb_id = lane_neighbors_with(self._traffic, step_row, ego_s, lane, moved,
-                                                            reactive.vehicle)
-            follow = [ob.SLOT_INDEX[k] for k in ("left_follower", "follower", "right_follower")]
-            reactive = rx.switch_on(reactive, TrafficState(*(f[:, follow] for f in nb_veh)), nb_id[:, follow],
-                                    nb_present[:, follow], t, ego_s, ego_d, v, vp.length, vp.width,
-                                    self.config.reactive)
+        else:  # reactive followers drive on from their last state, and more may switch
+            cand, nb_veh, nb_present, reactive = rx.traffic_step(
+                reactive, self._traffic, scen, t, step_row, ego_s, ego_d, v, lane, bank.dt[scen], vp.length,
+                vp.width, self.config.reactive)
         box = (cx[:, None], cy[:, None], cos[:, None], sin[:, None], 0.5 * vp.length, 0.5 * vp.width)
         hit = collides(box, (cand.x, cand.y, cand.cos_yaw, cand.sin_yaw, 0.5 * cand.length, 0.5 * cand.width),
                        cand.valid)
@@ -331,11 +310,9 @@ class HighwayEnv(EnvBase):
             lane_right_exists=right, lateral_offset=d_lane, heading_error=head_err, left_edge_distance=left_edge,
             right_edge_distance=right_edge, lane_width=2.0 * hw_lane, lane_curvature=curv_lane), L)
         goal_obs = torch.stack((to_goal / ob.GOAL_DISTANCE_SCALE, (end - time) / ob.TIME_SCALE), dim=-1)
-        return dict(
-            ego=ego_obs, neighbors=nb, goal=goal_obs, hint=centre.segment[:, 0], s=ego_s,
-            collision=hit, offroad=offroad(corner_on_lane), in_goal=in_goal,
-            centre_error=d_lane.abs() / hw_lane, time=time, reactive=reactive,
-        )
+        return dict(ego=ego_obs, neighbors=nb, goal=goal_obs, hint=centre.segment[:, 0], s=ego_s, collision=hit,
+                    offroad=offroad(corner_on_lane), in_goal=in_goal, centre_error=d_lane.abs() / hw_lane, time=time,
+                    reactive=reactive)
 
     def _advance(self, state: HighwayState, action: Tensor, low: Tensor, high: Tensor) -> tuple[HighwayState, dict[str, Tensor]]:
         """One step of every sub-env: dynamics, observation, termination and reward.
@@ -392,13 +369,6 @@ class HighwayEnv(EnvBase):
             batch_size=self.batch_size, device=self.device,
         )
 
-    def _free_slots(self, which: Tensor, fill) -> rx.ReactiveState | None:
-        """Reactive slots of the sub-envs ``which`` at reset: all free (None in open-loop replay)."""
-        if self.config.reactive.vehicles == 0:
-            return None
-        free = rx.empty_state(len(which), self.config.reactive.vehicles, self.device)
-        return rx.ReactiveState(*(fill(f) for f in free))
-
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         B, dev = self.batch_size[0], self.device
         mask = None if tensordict is None else tensordict.get("_reset", None)
@@ -423,7 +393,7 @@ class HighwayEnv(EnvBase):
                 "state": HighwayState(
                     ego=EgoState(*(fill(f[scen]) for f in self._ego0)), accel=zero, still=zero.clone(),
                     s=fill(obs0["s"][scen]), t=torch.zeros(B, dtype=torch.long, device=dev), scenario=fill(scen),
-                    hint=fill(obs0["hint"][scen]), reactive=self._free_slots(which, fill)).to_dict(),
+                    hint=fill(obs0["hint"][scen]), reactive=rx.free_slots(self.config.reactive.vehicles, which, fill)).to_dict(),
                 "done": flag, "terminated": flag.clone(), "truncated": flag.clone(),
             },
             batch_size=self.batch_size, device=dev,

@@ -34,9 +34,14 @@ from typing import NamedTuple
 import torch
 from torch import Tensor
 
-from sadrl.envs.state import TrafficState
+from torchrl.data import Composite, Unbounded
 
-__all__ = ["ReactiveConfig", "ReactiveState", "empty_state", "recorded_at", "advance", "switch_on", "overlay"]
+from sadrl.envs.observation import SLOT_INDEX
+from sadrl.envs.state import TrafficState
+from sadrl.envs.traffic import collision_candidates, lane_neighbors_with
+
+__all__ = ["ReactiveConfig", "ReactiveState", "empty_state", "free_slots", "slots_spec", "recorded_at", "advance",
+           "switch_on", "traffic_step", "overlay", "moved_poses"]
 
 
 @dataclass(frozen=True)
@@ -95,6 +100,22 @@ def empty_state(batch: int, slots: int, device: torch.device | str | None = None
     """Every slot free."""
     return ReactiveState(vehicle=torch.full((batch, slots), -1, dtype=torch.long, device=device),
                          tau=torch.zeros(batch, slots, device=device), v=torch.zeros(batch, slots, device=device))
+
+
+def free_slots(slots: int, which: Tensor, fill) -> ReactiveState | None:
+    """The slots of the sub-envs ``which`` at reset, all free, each field through ``fill`` (the env's
+    reset writes the rows ``which`` of a ``(B, ...)`` tensor); None without slots (open-loop replay)."""
+    if slots == 0:
+        return None
+    return ReactiveState(*(fill(f) for f in empty_state(len(which), slots, which.device)))
+
+
+def slots_spec(batch: torch.Size, slots: int, device) -> Composite:
+    """The spec of ``("state", "reactive")``."""
+    f32 = dict(dtype=torch.float32, device=device)
+    return Composite(vehicle=Unbounded(shape=(*batch, slots), dtype=torch.long, device=device),
+                     tau=Unbounded(shape=(*batch, slots), **f32), v=Unbounded(shape=(*batch, slots), **f32),
+                     shape=batch, device=device)
 
 
 def recorded_at(index, scen: Tensor, vehicle: Tensor, tau: Tensor) -> TrafficState:
@@ -194,6 +215,43 @@ def switch_on(rs: ReactiveState, followers: TrafficState, follower_id: Tensor, p
     return ReactiveState(vehicle=torch.where(hit, new_id, rs.vehicle),
                          tau=torch.where(hit, t[:, None].to(rs.tau.dtype), rs.tau),
                          v=torch.where(hit, new_v, rs.v))
+
+
+def traffic_step(rs: ReactiveState, index, scen: Tensor, t: Tensor, step_row: Tensor, ego_s: Tensor, ego_d: Tensor,
+                 ego_v: Tensor, ego_lane: Tensor, dt: Tensor, ego_length: float, ego_width: float,
+                 cfg: ReactiveConfig) -> tuple[TrafficState, TrafficState, Tensor, ReactiveState]:
+    """The other vehicles at step ``t`` for the ego's tests, with the reactive ones where they are.
+
+    Moves the reactive vehicles (:func:`advance`), takes the collision candidates and the lane
+    neighbours with them in place of their recordings, and lets the followers that IDM would brake
+    hard switch (:func:`switch_on`).
+
+    Returns:
+        ``(candidates, neighbours, present, slots)``: the collision candidates (fields
+        ``(B, 2 K + R)``), the six lane slots (fields ``(B, 6)``) and whether each is taken, and the
+        slots after the step.
+    """
+    rs, moved = advance(rs, index, scen, t, ego_s, ego_d, ego_v, dt, ego_length, ego_width, cfg)
+    cand, cand_id = collision_candidates(index, step_row, ego_s, return_ids=True)
+    away = (cand_id[..., None] == rs.vehicle[:, None, :]).any(-1)
+    cand = TrafficState(*(torch.cat(f, dim=1) for f in zip(cand._replace(valid=cand.valid & ~away), moved)))
+    nb, present, nb_id = lane_neighbors_with(index, step_row, ego_s, ego_lane, moved, rs.vehicle)
+    follow = [SLOT_INDEX[k] for k in ("left_follower", "follower", "right_follower")]
+    rs = switch_on(rs, TrafficState(*(f[:, follow] for f in nb)), nb_id[:, follow], present[:, follow], t, ego_s,
+                   ego_d, ego_v, ego_length, ego_width, cfg)
+    return cand, nb, present, rs
+
+
+def moved_poses(index, state, i: int) -> dict[int, tuple[float, float, float]]:
+    """``{vehicle: (x, y, yaw)}`` of the reactive vehicles of sub-env ``i`` in an env's ``"state"``
+    entry (their centres; empty without slots)."""
+    if "reactive" not in state.keys():
+        return {}
+    slots = state["reactive"][i : i + 1]
+    pose = recorded_at(index, state["scenario"][i : i + 1], slots["vehicle"], slots["tau"])
+    yaw = torch.atan2(pose.sin_yaw, pose.cos_yaw)
+    return {int(n): (float(pose.x[0, k]), float(pose.y[0, k]), float(yaw[0, k]))
+            for k, n in enumerate(slots["vehicle"][0].tolist()) if n >= 0}
 
 
 def overlay(field: Tensor, vehicle: Tensor, value: Tensor) -> Tensor:

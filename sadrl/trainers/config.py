@@ -34,8 +34,7 @@ Frames = float
 
 def _whole(owner: object, least: int, *names: str) -> None:
     """Set the fields ``names`` of a frozen dataclass to their int values, or raise naming the first bad one."""
-    for name in names:
-        value = getattr(owner, name)
+    for name, value in ((n, getattr(owner, n)) for n in names):
         shown = int(value) if isinstance(value, float) and value.is_integer() else value
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not float(value).is_integer():
             raise ValueError(f"{type(owner).__name__}.{name} must be a whole number, got {shown!r}")
@@ -264,12 +263,10 @@ class A2CLossConfig:
     """TorchRL's ``A2CLoss`` over decisions (advantages: :func:`sadrl.trainers.returns.decision_advantages`).
 
     Attributes:
-        gamma: discount per simulator step.
-        gae_lambda: GAE's lambda per decision.
+        gamma, gae_lambda: the discount per simulator step, GAE's lambda per decision.
         entropy_coeff, critic_coeff: weights of the entropy bonus and the critic loss.
         critic_steps: decisions (the critic learns where the actor does) or all (at every step).
-        normalize_advantage: scale each batch's advantages at its decisions to mean 0 and standard
-            deviation 1 before the policy gradient (:func:`sadrl.trainers.updates.normalize_advantage`).
+        normalize_advantage: each batch's advantages to mean 0, std 1 (:func:`~sadrl.trainers.updates.normalize_advantage`).
     """
 
     gamma: float = MISSING
