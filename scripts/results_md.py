@@ -59,11 +59,20 @@ def side_by_side(results: dict, paper: dict) -> list[str]:
     return [*lines, ""]
 
 
+def commits(results: dict) -> str:
+    """Which commit the runs and the baselines ran on, as ``results.json`` records it."""
+    runs = sorted({r.get("commit") or "not recorded" for r in results.get("runs", {}).values()})
+    base = results.get("baselines_commit") or "not recorded"
+    short = lambda c: c if c == "not recorded" else c[:7] + ("+dirty" if c.endswith("+dirty") else "")  # noqa: E731
+    return (f"Commit of the runs: {', '.join(short(c) for c in runs) or 'none'}; of the baselines: {short(base)}"
+            " (`not recorded`: runs older than the commit record).")
+
+
 def section(folder: Path) -> str:
     results = json.loads((folder / "results.json").read_text())
     lines = [f"## {folder.name}", "", results.get("description", "").strip(), "",
              f"Command: `sadrl experiment {folder.name}`; configs of every run in "
-             f"[`{folder.relative_to(ROOT)}/configs`]({folder.relative_to(ROOT)}/configs).", "",
+             f"[`{folder.relative_to(ROOT)}/configs`]({folder.relative_to(ROOT)}/configs). {commits(results)}", "",
              "Ours, G (%) on each evaluation set (mean over seeds, min-max in brackets):", "",
              (folder / "table.md").read_text().strip(), ""]
     paper = paper_figures(folder.name)
@@ -95,8 +104,10 @@ def render(root: Path = ROOT / "results" / "experiments") -> tuple[str, int]:
              "arXiv:2506.23023 (2025). Every number states its test scenarios, frames, "
              "wall time, seeds and machine. The paper's figures beside ours come from each experiment's config "
              "(`configs/experiments/NAME.yaml`, its `paper:` entry); where the paper's number for a policy is "
-             "not given, only ours is shown. The test sets are small (10 scenarios per type "
-             "in the default set; 1 in the overfitting test): read differences of one or two scenarios as noise.", ""]
+             "not given, only ours is shown. The default set's test splits are small (10 scenarios per type; 1 "
+             "in the overfitting test): read differences of one or two scenarios there as noise; the fresh "
+             "sets (100 per type, built with a seed used nowhere else) and the recordings are what to compare, "
+             "with G's 95 % interval beside each figure.", ""]
     if missing:
         parts += ["Not run yet: " + ", ".join(f"`{n}`" for n in missing) + ".", ""]
     parts += [section(f) for f in done]
