@@ -244,10 +244,11 @@ def _plot(args: argparse.Namespace) -> int:
 
 
 def _experiment(args: argparse.Namespace) -> int:
-    from sadrl.experiments import run_experiment, write_table
+    from sadrl.experiments import SUITE, run_experiment, write_table
 
-    results = run_experiment(args.name, out_root=args.out, only=args.only)
-    print(Path(write_table(results, Path(args.out) / results["name"] / "table.md")).read_text(), end="")
+    for name in SUITE if args.name == "all" else [args.name]:
+        results = run_experiment(name, out_root=args.out, only=args.only)
+        print(Path(write_table(results, Path(args.out) / results["name"] / "table.md")).read_text(), end="")
     return 0
 
 
@@ -288,7 +289,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "(default 0: open-loop replay, as in the paper)")
     ev.set_defaults(func=_evaluate)
     exp = sub.add_parser("experiment", help="run (or continue) one of the paper's experiments, configs/experiments/NAME.yaml")
-    exp.add_argument("name", help="overfitting, generalisation, seeds, ablation_no_hierarchy, no_synthetic, or a .yaml")
+    exp.add_argument("name", help="overfitting, generalisation, seeds, ablation_no_hierarchy, no_synthetic, a .yaml, "
+                                  "or all (the five in that order, each continued where it stopped)")
     exp.add_argument("--out", default="results/experiments", help="results root (default: results/experiments)")
     exp.add_argument("--only", nargs="+", default=None, help="run only these labels")
     exp.set_defaults(func=_experiment)

@@ -14,7 +14,7 @@ trained policy and baseline is evaluated on. Results go to ``results/experiments
     runs/              the CSV logs
 
 A run already in ``results.json`` with the same config is not run again, so an interrupted
-experiment continues where it stopped.
+experiment continues where it stopped; ``sadrl experiment all`` runs the whole :data:`SUITE` so.
 """
 
 from __future__ import annotations
@@ -30,10 +30,12 @@ import yaml
 
 from sadrl.io import STDOUT, atomic_write_json, atomic_write_text
 
-__all__ = ["EXPERIMENTS", "load_experiment", "run_experiment", "source_commit"]
+__all__ = ["EXPERIMENTS", "SUITE", "load_experiment", "run_experiment", "source_commit"]
 
 #: Where the experiment configs live (beside the trainers' configs, ``configs/trainers/``).
 EXPERIMENTS = Path(__file__).resolve().parent / "configs" / "experiments"
+#: The paper's experiments in the order ``sadrl experiment all`` runs them (RESULTS.md's order).
+SUITE = ("overfitting", "generalisation", "seeds", "ablation_no_hierarchy", "no_synthetic")
 
 
 def load_experiment(name: str) -> dict:

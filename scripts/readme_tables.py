@@ -269,7 +269,7 @@ def a2c_bench_table() -> str:
 
 def learner_table(name: str = "sweep", also: tuple[str, str] | None = None, drop: tuple[str, ...] = (),
                   note: str = "") -> str:
-    """G per test type: each A2C setting's mean and min-max over seeds, the baselines beside them.
+    """G per test type: each trainer setting's mean and min-max over seeds, the baselines beside them.
 
     ``also``: ``(file, setting)``, that setting's runs from another results file first (with its label
     and ", trained on the default set" appended). ``drop``: test types left out; ``note``: appended
@@ -300,7 +300,8 @@ def learner_table(name: str = "sweep", also: tuple[str, str] | None = None, drop
                 / sum(r["test"][k]["episodes"] for k in kinds) for r in runs]
         steps = sum(r["optimiser_steps"] for r in runs) / len(runs)
         wall = sum(r["wall_s"] for r in runs) / len(runs)
-        lines.append(f"| A2C, {label} | {len(runs)} | " + " | ".join(cells)
+        name = label if runs[0].get("trainer", "a2c") != "a2c" else f"A2C, {label}"
+        lines.append(f"| {name} | {len(runs)} | " + " | ".join(cells)
                      + f" | {sum(coll) / len(coll):.1f} % | {steps:,.0f} | {wall:.0f} |")
     for policy, result in data["baselines"].items():
         cells = [f"{100 * result[k]['shares']['goal_reached']:.0f}" for k in kinds]
@@ -330,6 +331,7 @@ TABLES = {"learner": lambda: learner_table(drop=("real",), note=BEFORE_RETIMING)
           "learner-features": lambda: learner_table("safety", ("current", "defaults")),
           "learner-scale": lambda: learner_table("scale", ("current", "defaults")),
           "learner-discount": lambda: learner_table("discount", ("current", "defaults")),
+          "learner-algorithms": lambda: learner_table("algorithms", ("current", "defaults")),
           "learner-shield": lambda: learner_table("shield"),
           "learner-cutout": lambda: learner_table("cutout", ("shield", "defaults: 1 s, 256x8, following-distance rule")), "real-road": real_road_table, "reactive": reactive_table, "bench-a2c": a2c_bench_table, "bench-env": lambda: bench_table("env"), "default-set": default_set_table,
           "bench-stack": lambda: bench_table("stack"), "baselines": baselines_table, "bench-evaluate": evaluate_table,

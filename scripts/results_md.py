@@ -17,10 +17,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from sadrl.experiments import load_experiment  # noqa: E402
+from sadrl.experiments import SUITE, load_experiment  # noqa: E402
 from sadrl.io import atomic_write_text  # noqa: E402
 
-ORDER = ["overfitting", "generalisation", "seeds", "ablation_no_hierarchy", "no_synthetic"]
+ORDER = list(SUITE)
 
 
 def paper_figures(name: str) -> dict:

@@ -67,6 +67,24 @@ def test_every_shipped_experiment_config_loads_and_a_bad_one_is_named(tmp_path, 
         assert message in capsys.readouterr().err
 
 
+def test_experiment_all_runs_the_suite_in_order_and_writes_each_table(tmp_path, monkeypatch, capsys):
+    import sadrl.experiments as experiments
+
+    assert set(experiments.SUITE) == {p.stem for p in experiments.EXPERIMENTS.glob("*.yaml")}
+    ran = []
+
+    def fake_run(name, out_root, only=None, stream=None):
+        ran.append((name, only))
+        return {"name": name, "machine": {"cpu": "x", "cores": 2, "torch": "t", "command": f"sadrl experiment {name}"},
+                "baselines": {"maintain": {"s": {"G": 0.0, "scenarios": 1, "shares": {"collision": 0.0}}}}, "runs": {}}
+
+    monkeypatch.setattr(experiments, "run_experiment", fake_run)
+    assert main(["experiment", "all", "--out", str(tmp_path), "--only", "A2C"]) == 0
+    assert ran == [(name, ["A2C"]) for name in experiments.SUITE]
+    assert all((tmp_path / name / "table.md").is_file() for name in experiments.SUITE)
+    assert capsys.readouterr().out.count("| maintain |") == 2 * len(experiments.SUITE)  # G and collisions
+
+
 def test_an_experiment_takes_set_folders_and_recordings_and_records_its_commit(tmp_path, monkeypatch, capsys):
     from sadrl.experiments import source_commit
     from sadrl.scenarios.building import build_synthetic_set

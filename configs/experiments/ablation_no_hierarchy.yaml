@@ -1,8 +1,9 @@
 # sadrl experiment ablation_no_hierarchy
 description: >-
   Without the hierarchy: A2C and PPO controlling steering rate and acceleration directly (a
-  TanhNormal actor on the plain env, no pilot, no shield) on the overfitting scenario, 200,000
-  frames each, beside hierarchical A2C with the same budget.
+  TanhNormal actor on the plain env, no pilot, no shield) on the overfitting scenario, 10^6 frames
+  each as in the paper, beside hierarchical A2C with the same budget; three seeds of each A2C row,
+  one of PPO.
 paper: {"A2C, continuous control": "off-road near 100 %, no goal reached", "PPO, continuous control": "off-road near 100 %, no goal reached"}
 sets:
   one-a: {sizes: {A: [1, 1]}, seed: 0}
@@ -12,14 +13,16 @@ evaluate:
 runs:
   - label: A2C, continuous control
     algo: a2c
+    seeds: [0, 1, 2]
     overrides: &flat [scenarios.source=@one-a, scenarios.test_split=train, env.batch_size=128, env.compile=false,
-                      collector.frames_per_batch=2048, collector.total_frames=200000, eval.interval_frames=50000,
-                      checkpoint.interval_frames=100000, hierarchy=false]
+                      collector.frames_per_batch=2048, collector.total_frames=1000000, eval.interval_frames=250000,
+                      checkpoint.interval_frames=250000, hierarchy=false]
   - label: PPO, continuous control
     algo: ppo
     overrides: *flat
   - label: A2C, hierarchical
     algo: a2c
+    seeds: [0, 1, 2]
     overrides: [scenarios.source=@one-a, scenarios.test_split=train, env.batch_size=128, env.compile=false,
-                collector.frames_per_batch=2048, collector.total_frames=200000, eval.interval_frames=50000,
-                checkpoint.interval_frames=100000]
+                collector.frames_per_batch=2048, collector.total_frames=1000000, eval.interval_frames=250000,
+                checkpoint.interval_frames=250000]
