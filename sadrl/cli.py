@@ -247,7 +247,7 @@ def _experiment(args: argparse.Namespace) -> int:
     from sadrl.experiments import SUITE, run_experiment, write_table
 
     for name in SUITE if args.name == "all" else [args.name]:
-        results = run_experiment(name, out_root=args.out, only=args.only)
+        results = run_experiment(name, out_root=args.out, only=args.only, overrides=args.override)
         print(Path(write_table(results, Path(args.out) / results["name"] / "table.md")).read_text(), end="")
     return 0
 
@@ -293,6 +293,8 @@ def build_parser() -> argparse.ArgumentParser:
                                   "or all (the five in that order, each continued where it stopped)")
     exp.add_argument("--out", default="results/experiments", help="results root (default: results/experiments)")
     exp.add_argument("--only", nargs="+", default=None, help="run only these labels")
+    exp.add_argument("--override", nargs="+", default=None, metavar="KEY=VALUE",
+                     help="trainer config overrides added to every run's, e.g. device=cuda")
     exp.set_defaults(func=_experiment)
     watch = sub.add_parser("watch", help="play a policy on scenarios of a set and write the episode as a video")
     watch.add_argument("policy", help="maintain, random, rule-based, untrained, a checkpoint .pt, or module:attribute")

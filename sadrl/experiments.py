@@ -30,7 +30,7 @@ import yaml
 
 from sadrl.io import STDOUT, atomic_write_json, atomic_write_text
 
-__all__ = ["EXPERIMENTS", "SUITE", "load_experiment", "run_experiment", "source_commit"]
+__all__ = ["EXPERIMENTS", "SUITE", "load_experiment", "merge_results", "run_experiment", "source_commit"]
 
 #: Where the experiment configs live (beside the trainers' configs, ``configs/trainers/``).
 EXPERIMENTS = Path(__file__).resolve().parent / "configs" / "experiments"
@@ -146,8 +146,13 @@ def _figures(policy, hierarchical: bool, bank_config: tuple) -> dict:
 
 
 def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments", only: list[str] | None = None,
-                   stream=STDOUT) -> dict:
-    """Run (or continue) experiment ``name``; returns the results written to ``results.json``."""
+                   stream=STDOUT, overrides: list[str] | None = None) -> dict:
+    """Run (or continue) experiment ``name``; returns the results written to ``results.json``.
+
+    ``overrides`` (``key=value``) are added to every run's own, e.g. ``["device=cuda"]``; a run done
+    before with another config runs again. Jobs of one experiment may run at once (each with its
+    own ``only``): each run is merged into ``results.json`` under a lock (:func:`merge_results`).
+    """
     import importlib
 
     from sadrl.bench import machine_info
@@ -155,6 +160,7 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
     from sadrl.trainers.compose import compose_config, config_text
 
     spec = load_experiment(name)
+    extra = list(overrides or [])
     out = Path(out_root) / spec["name"]
     (out / "configs").mkdir(parents=True, exist_ok=True)
     results_file = out / "results.json"
@@ -170,7 +176,7 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
     banks = _eval_banks(spec, folders)
 
     def save() -> None:
-        atomic_write_json(results_file, results)
+        merge_results(results_file, results)
 
     # Baselines, once per evaluation set.
     results["baselines_commit"] = commit
@@ -183,7 +189,7 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
             continue
         for seed in run.get("seeds", [0]):
             key = f"{label} / seed {seed}"
-            overrides = [_expand(o, folders) for o in run.get("overrides", [])] + [
+            overrides = [_expand(o, folders) for o in [*run.get("overrides", []), *extra]] + [
                 f"seed={seed}", f"logger.name={_slug(label)}", "logger.backend=csv", f"logger.dir={out / 'runs'}",
                 f"checkpoint.path={out / 'checkpoints' / f'{_slug(label)}-seed{seed}.pt'}"]
             cfg = compose_config(algo, overrides)
@@ -209,6 +215,29 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
     write_table(results, out / "table.md")
     _curves(out)
     return results
+
+
+def merge_results(path: Path, results: dict) -> None:
+    """Write ``results`` to ``path`` atomically, keeping the runs another job wrote there meanwhile.
+
+    Under an exclusive lock on ``path.lock`` (``flock``; where there is none, no lock): the runs on
+    disk and in ``results`` are merged (``results``'s win for the same key), ``results["runs"]``
+    becomes the merged runs, and the file is replaced.
+    """
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: one job at a time
+        fcntl = None
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.with_name(path.name + ".lock"), "a") as lock:
+        if fcntl:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            on_disk = json.loads(path.read_text()).get("runs", {}) if path.exists() else {}
+        except (OSError, ValueError):
+            on_disk = {}
+        results["runs"] = {**on_disk, **results.get("runs", {})}
+        atomic_write_json(path, results)
 
 
 def _slug(label: str) -> str:

@@ -48,6 +48,18 @@ def test_a_tiny_experiment_runs_and_continues(tmp_path, monkeypatch):
 
     monkeypatch.setattr(a2c, "main", lambda *a, **k: pytest.fail("trained again"))
     run_experiment(str(spec), out_root=tmp_path / "results", stream=None)
+    # Overrides for every run make another config: the run trains again, with them.
+    seen = []
+
+    def capture(cfg):
+        seen.append(cfg)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(a2c, "main", capture)
+    with pytest.raises(KeyboardInterrupt):
+        run_experiment(str(spec), out_root=tmp_path / "results", stream=None, only=["A2C flat"],
+                       overrides=["optim.lr=0.00123"])
+    assert len(seen) == 1 and seen[0].optim.lr == 0.00123 and seen[0].hierarchy is False
 
 
 def test_every_shipped_experiment_config_loads_and_a_bad_one_is_named(tmp_path, capsys):
@@ -73,16 +85,29 @@ def test_experiment_all_runs_the_suite_in_order_and_writes_each_table(tmp_path, 
     assert set(experiments.SUITE) == {p.stem for p in experiments.EXPERIMENTS.glob("*.yaml")}
     ran = []
 
-    def fake_run(name, out_root, only=None, stream=None):
-        ran.append((name, only))
+    def fake_run(name, out_root, only=None, stream=None, overrides=None):
+        ran.append((name, only, overrides))
         return {"name": name, "machine": {"cpu": "x", "cores": 2, "torch": "t", "command": f"sadrl experiment {name}"},
                 "baselines": {"maintain": {"s": {"G": 0.0, "scenarios": 1, "shares": {"collision": 0.0}}}}, "runs": {}}
 
     monkeypatch.setattr(experiments, "run_experiment", fake_run)
-    assert main(["experiment", "all", "--out", str(tmp_path), "--only", "A2C"]) == 0
-    assert ran == [(name, ["A2C"]) for name in experiments.SUITE]
+    assert main(["experiment", "all", "--out", str(tmp_path), "--only", "A2C", "--override", "device=cpu"]) == 0
+    assert ran == [(name, ["A2C"], ["device=cpu"]) for name in experiments.SUITE]
     assert all((tmp_path / name / "table.md").is_file() for name in experiments.SUITE)
     assert capsys.readouterr().out.count("| maintain |") == 2 * len(experiments.SUITE)  # G and collisions
+
+
+def test_jobs_of_one_experiment_keep_each_others_runs(tmp_path):
+    from sadrl.experiments import merge_results
+
+    path = tmp_path / "results.json"
+    merge_results(path, {"name": "x", "runs": {"A / seed 0": {"G": 1}}})  # one job's run
+    mine = {"name": "x", "runs": {"B / seed 0": {"G": 2}, "A / seed 0": {"G": 3}}}  # another job, later
+    merge_results(path, mine)
+    on_disk = json.loads(path.read_text())["runs"]
+    assert on_disk == {"A / seed 0": {"G": 3}, "B / seed 0": {"G": 2}} and mine["runs"] == on_disk
+    merge_results(path, {"name": "x", "runs": {"C / seed 1": {"G": 4}}})
+    assert set(json.loads(path.read_text())["runs"]) == {"A / seed 0", "B / seed 0", "C / seed 1"}
 
 
 def test_an_experiment_takes_set_folders_and_recordings_and_records_its_commit(tmp_path, monkeypatch, capsys):
