@@ -82,6 +82,9 @@ SETTINGS = {
     "defaults, safety features, accelerate 0.5 m/s^2": ["network.safety_features=true",
                                                         "options.accelerations=[0.5,0.0,-3.5,-8.0]"],
     "defaults, shield assumes the lead brakes at 9.8 m/s^2": ["shield.lead_decel=9.8"],
+    # behaviour cloning of the rule-based driver first (sadrl.trainers.imitation), then A2C
+    "defaults, warm start from the rule-based driver": ["pretrain.teacher=rule-based"],
+    "flat, warm start from the rule-based driver": ["options.decision_period=0.1", "pretrain.teacher=rule-based"],
     # the other trainers at their own defaults (configs/trainers/<algo>.yaml), 10^6 frames
     "PPO, defaults": ["trainer=ppo"],
     "DQN, defaults": ["trainer=dqn"],

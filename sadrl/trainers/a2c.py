@@ -20,6 +20,7 @@ from sadrl.trainers.checkpoints import restore_training, resumed, save_checkpoin
 from sadrl.trainers.compose import command, config_text, typed
 from sadrl.trainers.config import A2CConfig, CriticSteps
 from sadrl.trainers.evaluation import crossed, test_due, test_figures
+from sadrl.trainers.imitation import warm_start
 from sadrl.trainers.media import log_test_media
 from sadrl.trainers.progress import Progress
 from sadrl.trainers.returns import decision_advantages
@@ -54,6 +55,8 @@ def main(cfg: DictConfig | A2CConfig) -> dict:
         critic.load_state_dict(resume["critic"])
         optim.load_state_dict(resume["optim"])
         torch.set_rng_state(resume["rng"])
+    # A fresh run starts from a teacher's decisions where pretrain.teacher names one (behaviour cloning).
+    warm = {} if resume else warm_start(cfg, env, pilot, actor, critic)
 
     # The logger, the collector of the frames left (running the policy: actor, decision rule, pilot).
     run, logger = open_run(cfg, "a2c", resume)
@@ -77,7 +80,7 @@ def main(cfg: DictConfig | A2CConfig) -> dict:
         if cfg.loss.normalize_advantage:
             normalize_advantage(decisions)
         count = decisions.shape[0]  # (a tensordict's numel() is 1 where it is empty)
-        scalars = {"train/decisions": count}
+        scalars = {"train/decisions": count, **(warm if not frames else {})}
         if count:  # none where every option ran on: nothing to learn from
             for idx, step_idx in shuffled_minibatches(count, steps.numel(), count, env.device):
                 out = loss(decisions[idx])

@@ -21,6 +21,7 @@ from sadrl.devices import is_device_name
 from sadrl.envs.config import HighwayConfig
 from sadrl.modules.options import OptionConfig
 from sadrl.modules.shield import ShieldConfig
+from sadrl.trainers.imitation import PretrainConfig
 
 __all__ = ["CONFIGS", "Frames", "LoggerBackend", "CriticSteps", "ScenariosConfig", "EnvConfig", "CollectorConfig",
            "OptimConfig", "NetworkConfig", "QuantileNetworkConfig", "LoggerConfig", "EvalConfig", "CheckpointConfig",
@@ -112,11 +113,7 @@ class EnvConfig(HighwayConfig):
 
 @dataclass(frozen=True)
 class CollectorConfig:
-    """The collector.
-
-    Attributes:
-        frames_per_batch, total_frames: frames per collected batch (``env.batch_size`` x steps), frames to train.
-    """
+    """The collector: ``frames_per_batch`` per collected batch (``env.batch_size`` x steps), ``total_frames`` to train."""
 
     frames_per_batch: Frames = 2048
     total_frames: Frames = 1_000_000
@@ -127,12 +124,7 @@ class CollectorConfig:
 
 @dataclass(frozen=True)
 class OptimConfig:
-    """Adam and gradient clipping.
-
-    Attributes:
-        lr: the learning rate.
-        max_grad_norm: gradients are clipped to this norm.
-    """
+    """Adam's learning rate ``lr``; gradients are clipped to the norm ``max_grad_norm``."""
 
     lr: float = MISSING
     max_grad_norm: float = MISSING
@@ -160,11 +152,7 @@ class NetworkConfig:
 
 @dataclass(frozen=True)
 class QuantileNetworkConfig(NetworkConfig):
-    """The QR-DQN network.
-
-    Attributes:
-        quantiles: quantiles per option.
-    """
+    """The QR-DQN network: ``quantiles`` per option."""
 
     quantiles: int = MISSING
 
@@ -364,11 +352,18 @@ class A2CConfig(TrainerConfig):
     Attributes:
         hierarchy: options through pilot and shield (False: the policy controls steering rate and
             acceleration directly, the ablation).
+        pretrain: the warm start from a teacher (:class:`~sadrl.trainers.imitation.PretrainConfig`).
     """
 
     hierarchy: bool = True
     network: NetworkConfig = field(default_factory=NetworkConfig)
     loss: A2CLossConfig = MISSING
+    pretrain: PretrainConfig = field(default_factory=PretrainConfig)
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.pretrain.teacher != "none" and not self.hierarchy:
+            raise ValueError(f"{type(self).__name__}.pretrain.teacher needs hierarchy=true (a teacher chooses options)")
 
 
 @dataclass(frozen=True)

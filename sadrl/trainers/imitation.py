@@ -1,0 +1,139 @@
+"""A warm start from a teacher: behaviour cloning of the rule-based driver before A2C or PPO.
+
+``pretrain.teacher=rule-based`` rolls the rule-based driver (deciding at every step, through
+the same pilot and shield) on the training env for ``pretrain.frames`` frames, then fits the
+option actor to the options the teacher executed at its decisions (cross-entropy under the
+shield's mask) and the critic to the discounted returns of the teacher's finished episodes
+(squared error), for ``pretrain.epochs`` shuffled passes of ``pretrain.minibatch_size`` steps.
+Reinforcement learning then starts from those weights. The teacher's frames are not part of
+``collector.total_frames``: a run reports both. The rollout and the fit use the trainer's random
+state, so a seed gives the same warm start.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDictBase
+from torch import Tensor
+
+__all__ = ["TEACHERS", "PretrainConfig", "discounted_returns", "teacher_rollout", "imitate", "warm_start"]
+
+#: The teachers a run can start from (``none``: no warm start).
+TEACHERS = ("none", "rule-based")
+
+
+@dataclass(frozen=True)
+class PretrainConfig:
+    """The warm start of A2C and PPO (``pretrain.*``).
+
+    Attributes:
+        teacher: ``none`` (the default: no warm start) or ``rule-based``.
+        frames: frames of the teacher's rollouts (a whole number >= 1; not counted in
+            ``collector.total_frames``).
+        epochs: passes over the teacher's decisions.
+        minibatch_size: decisions per gradient step.
+        lr: Adam's learning rate for the fit.
+    """
+
+    teacher: str = "none"
+    frames: float = 200_000
+    epochs: int = 20
+    minibatch_size: int = 1024
+    lr: float = 0.001
+
+    def __post_init__(self):
+        if self.teacher not in TEACHERS:
+            raise ValueError(f"PretrainConfig.teacher must be one of {', '.join(TEACHERS)}, got {self.teacher!r}")
+        if isinstance(self.frames, bool) or not float(self.frames).is_integer() or self.frames < 1:
+            raise ValueError(f"PretrainConfig.frames must be a whole number >= 1, got {self.frames!r}")
+        object.__setattr__(self, "frames", int(self.frames))
+        for name in ("epochs", "minibatch_size"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"PretrainConfig.{name} must be >= 1, got {getattr(self, name)!r}")
+        if not self.lr > 0:
+            raise ValueError(f"PretrainConfig.lr must be > 0, got {self.lr!r}")
+
+
+def discounted_returns(reward: Tensor, done: Tensor, gamma: float) -> tuple[Tensor, Tensor]:
+    """``(returns, finished)`` of ``[B, T]`` rewards and done flags, row by row.
+
+    ``returns[b, t]`` is ``sum_k gamma^k reward[b, t+k]`` up to the end of the episode step ``t``
+    belongs to; ``finished[b, t]`` says whether that episode ended within the ``T`` steps (where it
+    did not, the return lacks its rest).
+    """
+    returns, finished = torch.zeros_like(reward), torch.zeros_like(done)
+    acc = torch.zeros_like(reward[:, 0])
+    ended = torch.zeros_like(done[:, 0])
+    for t in range(reward.shape[1] - 1, -1, -1):
+        d = done[:, t]
+        acc = reward[:, t] + gamma * acc * (~d)
+        ended = d | ended
+        returns[:, t], finished[:, t] = acc, ended
+    return returns, finished
+
+
+@torch.no_grad()
+def teacher_rollout(env, pilot, teacher, frames: int, gamma: float) -> TensorDictBase:
+    """The teacher's decision steps of ``frames`` frames on ``env`` (flat), with ``"label"`` (the
+    option the env executed), ``"return"`` and ``"finished"`` (:func:`discounted_returns`)."""
+    from sadrl.modules.hierarchy import hierarchical_policy
+
+    steps = max(1, -(-int(frames) // env.batch_size.numel()))
+    td = env.rollout(steps, hierarchical_policy(teacher, pilot), break_when_any_done=False)
+    nxt = td.get("next")
+    ret, finished = discounted_returns(nxt.get("reward")[..., 0], nxt.get("done")[..., 0], gamma)
+    td.set("label", nxt.get("executed_option"))
+    td.set("return", ret)
+    td.set("finished", finished)
+    flat = td.reshape(-1)
+    decision = flat.get("decision", None)
+    keep = flat.select("observation", "action_mask", "label", "return", "finished")
+    return keep if decision is None else keep[decision]
+
+
+def imitate(actor, critic, data: TensorDictBase, epochs: int, minibatch_size: int, lr: float) -> dict:
+    """Fit ``actor`` to ``data["label"]`` and ``critic`` to ``data["return"]`` (finished episodes),
+    in place; returns the last pass's figures: the share of steps where the actor's most likely
+    allowed option is the label, its cross-entropy and the critic's squared error."""
+    params = list(actor.parameters()) + list(critic.parameters())
+    optim = torch.optim.Adam(params, lr=lr)
+    n = data.shape[0]
+    figures = {}
+    for _ in range(max(1, int(epochs))):
+        hits = ce_sum = se_sum = 0.0
+        seen = 0
+        for idx in torch.randperm(n, device=data.device).split(int(minibatch_size)):
+            part = data[idx].clone()
+            dist = actor.get_dist(part)
+            label = part.get("label")
+            ce = -dist.log_prob(label).mean()
+            value = critic(part).get("state_value")[..., 0]
+            weight = part.get("finished").float()
+            se = ((value - part.get("return")) ** 2 * weight).sum() / weight.sum().clamp_min(1.0)
+            optim.zero_grad()
+            (ce + 0.5 * se).backward()
+            torch.nn.utils.clip_grad_norm_(params, 1.0)
+            optim.step()
+            with torch.no_grad():
+                hits += float((dist.mode == label).float().sum())
+                ce_sum += float(ce) * len(idx)
+                se_sum += float(se) * len(idx)
+                seen += len(idx)
+        figures = {"pretrain/accuracy": hits / seen, "pretrain/cross_entropy": ce_sum / seen,
+                   "pretrain/critic_error": se_sum / seen}
+    return figures
+
+
+def warm_start(cfg, env, pilot, actor, critic) -> dict:
+    """Behaviour cloning of ``cfg.pretrain.teacher`` into ``actor`` and ``critic`` (nothing for
+    ``none``); returns the fit's figures and the teacher's frames, to log with the first batch."""
+    p = cfg.pretrain
+    if p.teacher == "none":
+        return {}
+    from sadrl.modules.baselines import RuleBasedDriver
+
+    data = teacher_rollout(env, pilot, RuleBasedDriver(), p.frames, cfg.loss.gamma)
+    figures = imitate(actor, critic, data, p.epochs, p.minibatch_size, p.lr)
+    return {**figures, "pretrain/frames": p.frames, "pretrain/decisions": int(data.shape[0])}

@@ -1,0 +1,91 @@
+"""The warm start: discounted returns by hand, the teacher's labels, the fit, and the trainers' use of it."""
+
+import pytest
+import torch
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from sadrl.modules.baselines import RuleBasedDriver
+from sadrl.modules.hierarchy import make_env
+from sadrl.modules.networks import make_option_actor, make_value_network
+from sadrl.trainers.checkpoints import load_checkpoint
+from sadrl.trainers.compose import compose_config
+from sadrl.trainers.imitation import discounted_returns, imitate, teacher_rollout
+from tests.test_trainers import config, train
+
+
+def test_discounted_returns_by_hand():
+    reward = torch.tensor([[0.0, 0.0, 1.0, 0.0, -1.0], [0.0, 0.0, 0.0, 0.0, 0.0]])
+    done = torch.tensor([[False, False, True, False, True], [False, False, False, False, False]])
+    ret, finished = discounted_returns(reward, done, 0.5)
+    # Row 0: an episode of three steps ending with +1, then one of two ending with -1.
+    assert torch.allclose(ret[0], torch.tensor([0.25, 0.5, 1.0, -0.5, -1.0]))
+    assert finished[0].all()
+    # Row 1: an episode that does not end within the rollout.
+    assert torch.equal(ret[1], torch.zeros(5)) and not finished[1].any()
+    ret, finished = discounted_returns(torch.tensor([[1.0, 1.0, 1.0]]), torch.tensor([[False, True, False]]), 0.9)
+    assert torch.allclose(ret, torch.tensor([[1.9, 1.0, 1.0]])) and finished.tolist() == [[True, True, False]]
+
+
+@pytest.fixture(scope="module")
+def teacher_data():
+    from sadrl.scenarios.builders import random_traffic_bank
+
+    torch.manual_seed(0)
+    env, pilot = make_env(random_traffic_bank(8, seed=1), batch_size=8, seed=0)
+    return env, teacher_rollout(env, pilot, RuleBasedDriver(), 1600, 0.99)
+
+
+def test_the_teachers_labels_are_the_options_it_executed_and_the_shield_allowed(teacher_data):
+    _, data = teacher_data
+    assert data.shape[0] == 1600  # the rule-based driver decides at every step
+    label, mask = data.get("label"), data.get("action_mask")
+    assert mask.gather(-1, label[:, None]).all()  # every label is an allowed option
+    assert len(label.unique()) > 1  # it does more than one thing on these scenarios
+
+
+def test_the_fit_makes_the_actor_choose_as_the_teacher(teacher_data):
+    env, data = teacher_data
+    torch.manual_seed(0)
+    actor, critic = make_option_actor(env), make_value_network(env)
+
+    def agreement():
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            chosen = actor(data.select("observation", "action_mask").clone()).get("option")
+        return (chosen == data.get("label")).float().mean().item()
+
+    before = agreement()
+    figures = imitate(actor, critic, data, epochs=30, minibatch_size=256, lr=3e-3)
+    assert agreement() > max(0.8, before + 0.2)
+    assert abs(figures["pretrain/accuracy"] - agreement()) < 0.1
+    finished = data.get("finished")
+    with torch.no_grad():
+        value = critic(data.select("observation").clone()).get("state_value")[..., 0]
+    error = ((value - data.get("return"))[finished] ** 2).mean()
+    baseline = ((data.get("return")[finished] - data.get("return")[finished].mean()) ** 2).mean()
+    assert error < baseline  # the critic explains part of the returns' spread
+
+
+@pytest.mark.parametrize("algo", ["a2c", "ppo"])
+def test_a_run_with_a_teacher_starts_from_it_and_logs_the_fit(tmp_path, algo):
+    common = ("collector.total_frames=320", "logger.backend=csv", "seed=5", "eval.interval_frames=320")
+    last = train(config(tmp_path, *common, "pretrain.teacher=rule-based", "pretrain.frames=1600",
+                        "pretrain.epochs=2", f"checkpoint.path={tmp_path}/warm.pt", name=algo), algo)
+    assert last["pretrain/frames"] == 1600 and last["pretrain/decisions"] == 1600
+    assert 0.0 <= last["pretrain/accuracy"] <= 1.0 and last["frames"] == 320  # teacher frames not counted
+    assert list((tmp_path / "runs").rglob("pretrain/accuracy.csv"))
+    train(config(tmp_path, *common, f"checkpoint.path={tmp_path}/cold.pt", name=algo), algo)
+    warm, cold = load_checkpoint(tmp_path / "warm.pt")["actor"], load_checkpoint(tmp_path / "cold.pt")["actor"]
+    assert not all(torch.equal(warm[k], cold[k]) for k in warm)
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (["pretrain.teacher=expert"], "pretrain.teacher must be one of none, rule-based"),
+    (["pretrain.teacher=rule-based", "hierarchy=false"], "pretrain.teacher needs hierarchy=true"),
+    (["pretrain.frames=0"], "pretrain.frames must be a whole number >= 1"),
+])
+def test_bad_warm_start_settings_stop_before_training(tmp_path, overrides, message):
+    from sadrl.trainers.compose import typed
+    from sadrl.trainers.config import A2CConfig
+
+    with pytest.raises(ValueError, match=message):
+        typed(compose_config("a2c", overrides), A2CConfig)
