@@ -85,6 +85,14 @@ SETTINGS = {
     # behaviour cloning of the rule-based driver first (sadrl.trainers.imitation), then A2C
     "defaults, warm start from the rule-based driver": ["pretrain.teacher=rule-based"],
     "flat, warm start from the rule-based driver": ["options.decision_period=0.1", "pretrain.teacher=rule-based"],
+    "defaults, warm start only (one batch of A2C)": ["pretrain.teacher=rule-based", "collector.total_frames=2048"],
+    "flat, warm start only (one batch of A2C)": ["options.decision_period=0.1", "pretrain.teacher=rule-based",
+                                                 "collector.total_frames=2048"],
+    "flat, warm start with 2 DAgger rounds": ["options.decision_period=0.1", "pretrain.teacher=rule-based",
+                                              "pretrain.dagger_rounds=2"],
+    "flat, warm start with 2 DAgger rounds only (one batch of A2C)": [
+        "options.decision_period=0.1", "pretrain.teacher=rule-based", "pretrain.dagger_rounds=2",
+        "collector.total_frames=2048"],
     # the other trainers at their own defaults (configs/trainers/<algo>.yaml), 10^6 frames
     "PPO, defaults": ["trainer=ppo"],
     "DQN, defaults": ["trainer=dqn"],

@@ -65,12 +65,31 @@ def test_the_fit_makes_the_actor_choose_as_the_teacher(teacher_data):
     assert error < baseline  # the critic explains part of the returns' spread
 
 
+def test_in_dagger_the_student_drives_and_the_teacher_labels():
+    from sadrl.modules.shield import safest_allowed
+    from sadrl.scenarios.builders import random_traffic_bank
+
+    torch.manual_seed(1)
+    env, pilot = make_env(random_traffic_bank(8, seed=1), batch_size=8, seed=0)
+    student = make_option_actor(env)  # untrained: it drives unlike the teacher
+    data = teacher_rollout(env, pilot, RuleBasedDriver(), 800, 0.99, student=student)
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        driven = student(data.select("observation", "action_mask").clone()).get("option")
+    asked = RuleBasedDriver()(data.select("observation", "action_mask").clone()).get("option")
+    teacher = safest_allowed(asked, data.get("action_mask"))
+    assert torch.equal(data.get("label"), teacher)  # the teacher's choice where the student drove
+    assert (driven != teacher).float().mean() > 0.2  # ... which is not what the student chose there
+    assert data.get("action_mask").gather(-1, data.get("label")[:, None]).all()
+
+
 @pytest.mark.parametrize("algo", ["a2c", "ppo"])
 def test_a_run_with_a_teacher_starts_from_it_and_logs_the_fit(tmp_path, algo):
     common = ("collector.total_frames=320", "logger.backend=csv", "seed=5", "eval.interval_frames=320")
     last = train(config(tmp_path, *common, "pretrain.teacher=rule-based", "pretrain.frames=1600",
-                        "pretrain.epochs=2", f"checkpoint.path={tmp_path}/warm.pt", name=algo), algo)
-    assert last["pretrain/frames"] == 1600 and last["pretrain/decisions"] == 1600
+                        "pretrain.epochs=2", "pretrain.dagger_rounds=1", f"checkpoint.path={tmp_path}/warm.pt",
+                        name=algo), algo)
+    # The teacher's 1600 frames, then the student's 1600 (flat on a2c's config: 1 s options, fewer decisions).
+    assert last["pretrain/frames"] == 3200 and 1600 < last["pretrain/decisions"] < 3200
     assert 0.0 <= last["pretrain/accuracy"] <= 1.0 and last["frames"] == 320  # teacher frames not counted
     assert list((tmp_path / "runs").rglob("pretrain/accuracy.csv"))
     train(config(tmp_path, *common, f"checkpoint.path={tmp_path}/cold.pt", name=algo), algo)
@@ -82,6 +101,7 @@ def test_a_run_with_a_teacher_starts_from_it_and_logs_the_fit(tmp_path, algo):
     (["pretrain.teacher=expert"], "pretrain.teacher must be one of none, rule-based"),
     (["pretrain.teacher=rule-based", "hierarchy=false"], "pretrain.teacher needs hierarchy=true"),
     (["pretrain.frames=0"], "pretrain.frames must be a whole number >= 1"),
+    (["pretrain.dagger_rounds=-1"], "pretrain.dagger_rounds must be >= 0"),
 ])
 def test_bad_warm_start_settings_stop_before_training(tmp_path, overrides, message):
     from sadrl.trainers.compose import typed

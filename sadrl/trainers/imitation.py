@@ -6,8 +6,11 @@ option actor to the options the teacher executed at its decisions (cross-entropy
 shield's mask) and the critic to the discounted returns of the teacher's finished episodes
 (squared error), for ``pretrain.epochs`` shuffled passes of ``pretrain.minibatch_size`` steps.
 Reinforcement learning then starts from those weights. The teacher's frames are not part of
-``collector.total_frames``: a run reports both. The rollout and the fit use the trainer's random
-state, so a seed gives the same warm start.
+``collector.total_frames``: a run reports both. With ``pretrain.dagger_rounds`` the fitted actor
+then drives, the teacher labels the states it reaches, and the fit runs again on all the data
+(DAgger: Ross, Gordon and Bagnell, 2011), which corrects the states a clone drifts into and its
+teacher never visited. The rollouts and the fit use the trainer's random state, so a seed gives
+the same warm start.
 """
 
 from __future__ import annotations
@@ -32,7 +35,10 @@ class PretrainConfig:
         teacher: ``none`` (the default: no warm start) or ``rule-based``.
         frames: frames of the teacher's rollouts (a whole number >= 1; not counted in
             ``collector.total_frames``).
-        epochs: passes over the teacher's decisions.
+        epochs: passes over the teacher's decisions (and, with DAgger, over all decisions so far).
+        dagger_rounds: rounds of DAgger after the first fit: the fitted actor drives ``frames``
+            frames, the teacher labels the states it reached, and the fit runs again on all of them
+            (0: behaviour cloning only).
         minibatch_size: decisions per gradient step.
         lr: Adam's learning rate for the fit.
     """
@@ -40,6 +46,7 @@ class PretrainConfig:
     teacher: str = "none"
     frames: float = 200_000
     epochs: int = 20
+    dagger_rounds: int = 0
     minibatch_size: int = 1024
     lr: float = 0.001
 
@@ -49,9 +56,9 @@ class PretrainConfig:
         if isinstance(self.frames, bool) or not float(self.frames).is_integer() or self.frames < 1:
             raise ValueError(f"PretrainConfig.frames must be a whole number >= 1, got {self.frames!r}")
         object.__setattr__(self, "frames", int(self.frames))
-        for name in ("epochs", "minibatch_size"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"PretrainConfig.{name} must be >= 1, got {getattr(self, name)!r}")
+        for name, least in (("epochs", 1), ("minibatch_size", 1), ("dagger_rounds", 0)):
+            if getattr(self, name) < least:
+                raise ValueError(f"PretrainConfig.{name} must be >= {least}, got {getattr(self, name)!r}")
         if not self.lr > 0:
             raise ValueError(f"PretrainConfig.lr must be > 0, got {self.lr!r}")
 
@@ -75,16 +82,31 @@ def discounted_returns(reward: Tensor, done: Tensor, gamma: float) -> tuple[Tens
 
 
 @torch.no_grad()
-def teacher_rollout(env, pilot, teacher, frames: int, gamma: float) -> TensorDictBase:
-    """The teacher's decision steps of ``frames`` frames on ``env`` (flat), with ``"label"`` (the
-    option the env executed), ``"return"`` and ``"finished"`` (:func:`discounted_returns`)."""
+def teacher_rollout(env, pilot, teacher, frames: int, gamma: float, student=None) -> TensorDictBase:
+    """The decision steps of ``frames`` frames on ``env`` (flat), with ``"label"``, ``"return"`` and
+    ``"finished"`` (:func:`discounted_returns`).
+
+    Without ``student`` the teacher drives and ``"label"`` is the option the env executed. With
+    one (DAgger) the student drives, its most likely option at its own decisions, and ``"label"``
+    is the option the teacher would choose in each state the student reached (the shield's
+    nearest allowed one, :func:`~sadrl.modules.shield.safest_allowed`).
+    """
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
     from sadrl.modules.hierarchy import hierarchical_policy
+    from sadrl.modules.shield import safest_allowed
 
     steps = max(1, -(-int(frames) // env.batch_size.numel()))
-    td = env.rollout(steps, hierarchical_policy(teacher, pilot), break_when_any_done=False)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        td = env.rollout(steps, hierarchical_policy(student or teacher, pilot), break_when_any_done=False)
     nxt = td.get("next")
     ret, finished = discounted_returns(nxt.get("reward")[..., 0], nxt.get("done")[..., 0], gamma)
-    td.set("label", nxt.get("executed_option"))
+    if student is None:
+        td.set("label", nxt.get("executed_option"))
+    else:
+        flat_mask = td.get("action_mask").reshape(-1, td.get("action_mask").shape[-1])
+        asked = teacher(td.select("observation", "action_mask").clone()).get("option").reshape(-1)
+        td.set("label", safest_allowed(asked, flat_mask).reshape(td.shape))
     td.set("return", ret)
     td.set("finished", finished)
     flat = td.reshape(-1)
@@ -134,6 +156,11 @@ def warm_start(cfg, env, pilot, actor, critic) -> dict:
         return {}
     from sadrl.modules.baselines import RuleBasedDriver
 
-    data = teacher_rollout(env, pilot, RuleBasedDriver(), p.frames, cfg.loss.gamma)
+    teacher = RuleBasedDriver()
+    data = teacher_rollout(env, pilot, teacher, p.frames, cfg.loss.gamma)
     figures = imitate(actor, critic, data, p.epochs, p.minibatch_size, p.lr)
-    return {**figures, "pretrain/frames": p.frames, "pretrain/decisions": int(data.shape[0])}
+    for _ in range(p.dagger_rounds):
+        data = torch.cat([data, teacher_rollout(env, pilot, teacher, p.frames, cfg.loss.gamma, student=actor)])
+        figures = imitate(actor, critic, data, p.epochs, p.minibatch_size, p.lr)
+    frames = p.frames * (1 + p.dagger_rounds)
+    return {**figures, "pretrain/frames": frames, "pretrain/decisions": int(data.shape[0])}
