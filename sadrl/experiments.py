@@ -65,12 +65,23 @@ def load_experiment(name: str) -> dict:
     return spec
 
 
+def set_folder_of(name: str, spec: dict) -> Path:
+    """Where the set ``name`` built from ``spec`` lies: ``$SADRL_DATA/experiments/NAME-<hash of spec>``,
+    so that experiments that give one name different specs never share a folder, and equal specs do."""
+    import hashlib
+
+    from sadrl.scenarios.building import default_set_dir
+
+    digest = hashlib.sha256(json.dumps(spec, sort_keys=True, default=str).encode()).hexdigest()[:10]
+    return default_set_dir().parent / "experiments" / f"{name}-{digest}"
+
+
 def _set_folder(name: str, spec: dict) -> Path:
     """A named set of the experiment: ``default``; a folder (``path``); real-road egos of the
     CommonRoad recordings in a folder (``from``, with ``max_speed_change``, ``test_share``,
     ``seed``), or a synthetic set (``sizes``, ``seed``, ``easy_share``), both built on first use."""
-    from sadrl.scenarios.building import (build_real_road_set, build_synthetic_set, built_by_this_selection,
-                                          default_set_dir, ensure_default_set)
+    from sadrl.scenarios.building import build_real_road_set, build_synthetic_set, built_by_this_selection, \
+        ensure_default_set
     from sadrl.scenarios.commonroad_files import commonroad_files
 
     if name == "default":
@@ -80,7 +91,7 @@ def _set_folder(name: str, spec: dict) -> Path:
         if not (folder / "manifest.json").is_file():
             raise ValueError(f"sets.{name}.path: {folder} is not a scenario set folder (no manifest.json)")
         return folder
-    folder = default_set_dir().parent / "experiments" / name
+    folder = set_folder_of(name, spec)
     if "from" in spec:
         source = Path(spec["from"]).expanduser()
         recordings = commonroad_files(source) if source.is_dir() else []

@@ -332,6 +332,7 @@ TABLES = {"learner": lambda: learner_table(drop=("real",), note=BEFORE_RETIMING)
           "learner-scale": lambda: learner_table("scale", ("current", "defaults")),
           "learner-discount": lambda: learner_table("discount", ("current", "defaults")),
           "learner-algorithms": lambda: learner_table("algorithms", ("current", "defaults")),
+          "learner-warm": lambda: learner_table("warm", ("current", "defaults")),
           "learner-shield": lambda: learner_table("shield"),
           "learner-cutout": lambda: learner_table("cutout", ("shield", "defaults: 1 s, 256x8, following-distance rule")), "real-road": real_road_table, "reactive": reactive_table, "bench-a2c": a2c_bench_table, "bench-env": lambda: bench_table("env"), "default-set": default_set_table,
           "bench-stack": lambda: bench_table("stack"), "baselines": baselines_table, "bench-evaluate": evaluate_table,

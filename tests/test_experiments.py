@@ -147,7 +147,13 @@ runs: []
     assert figures["real-road, reactive"]["scenarios"] == figures["real-road"]["scenarios"]
     assert all(0.0 <= f["at_fault"] <= f["shares"]["collision"] for f in figures.values())
     assert results["baselines"]["maintain"]["B"]["scenarios"] == 1
-    real = json.loads((tmp_path / "data" / "experiments" / "real" / "manifest.json").read_text())
+    from sadrl.experiments import set_folder_of
+
+    spec_of_real = {"from": str(chosen), "max_speed_change": 8, "test_share": 0.5}
+    real = json.loads((set_folder_of("real", spec_of_real) / "manifest.json").read_text())
+    # Another spec under the same name would be another folder; the same spec the same one.
+    assert set_folder_of("real", {**spec_of_real, "test_share": 0.3}) != set_folder_of("real", spec_of_real)
+    assert set_folder_of("real", dict(reversed(spec_of_real.items()))) == set_folder_of("real", spec_of_real)
     assert real["kind"] == "real-road" and real["max_speed_change"] == 8
     assert results["baselines"]["maintain"]["real-road"]["scenarios"] == real["splits"]["test"]["real"]["count"] > 0
     assert results["baselines_commit"] == source_commit()
