@@ -491,3 +491,11 @@ def test_normalised_advantages_have_mean_0_and_std_1_and_change_the_actors_updat
                      f"loss.normalize_advantage={on}"))
         actors[on] = load_checkpoint(tmp_path / on / "a2c.pt")["actor"]
     assert any(not torch.equal(a, b) for a, b in zip(actors["false"].values(), actors["true"].values()))
+
+
+@pytest.mark.parametrize("algo", ["a2c", "ppo"])
+def test_no_entropy_bonus_trains(tmp_path, algo):
+    last = train(config(tmp_path, "collector.total_frames=640", "logger.backend=none", "loss.entropy_coeff=0.0",
+                        name=algo), algo)
+    assert last["frames"] == 640 and "train/loss_objective" in last
+    assert last.get("train/loss_entropy", 0.0) == 0.0  # A2CLoss leaves it out, ClipPPOLoss writes 0

@@ -86,7 +86,7 @@ def main(cfg: DictConfig | A2CConfig) -> dict:
                 out = loss(decisions[idx])
                 every_step = cfg.loss.critic_steps is CriticSteps.all
                 critic_loss = loss.loss_critic(steps[step_idx])[0].mean() if every_step else out["loss_critic"]
-                total = out["loss_objective"] + critic_loss + out["loss_entropy"]
+                total = out["loss_objective"] + critic_loss + out.get("loss_entropy", 0.0)  # none without a bonus
                 grad_norm = gradient_step(loss, optim, total, cfg.optim.max_grad_norm)
             collector.update_policy_weights_()
             scalars.update({f"train/{k}": v.item() for k, v in out.detach().items() if k.startswith("loss_")})
