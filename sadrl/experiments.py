@@ -221,7 +221,8 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
             results["runs"][key] = {"label": label, "algo": algo, "seed": seed, "frames": int(last["frames"]),
                                     "wall_s": wall, "commit": commit, "config": text, "eval": evals,
                                     "train_shares": {k[len("train/share_"):]: v for k, v in last.items()
-                                                     if k.startswith("train/share_")}}
+                                                     if k.startswith("train/share_")
+                                                     and k != "train/share_sampled_not_greedy"}}
             save()
     write_table(results, out / "table.md")
     _curves(out)

@@ -1,8 +1,8 @@
 # sadrl experiment overfitting
 description: >-
-  The overfitting test: DQN, QR-DQN, PPO and A2C trained and tested on one type A scenario that
-  maintain and random fail (the lead brakes; built with seed 0), 200,000 frames each as in the paper,
-  ten seeds each.
+  The overfitting test: DQN, QR-DQN, PPO and A2C trained and tested on one type A scenario (the
+  lead brakes; built with seed 0; maintain fails it), 200,000 frames each as in the paper, ten seeds
+  each.
 paper: {A2C: "G above 95 %, collisions below 5 %", PPO: "G below 1 %, collisions above 95 %",
         DQN: "G below 45 %, collisions above 55 %", QR-DQN: "G below 1 %, collisions above 90 %"}
 sets:
