@@ -1,14 +1,20 @@
 # sadrl experiment seeds
 description: >-
-  Seeds: the four algorithms on the full default set with 10 seeds each. The paper trains 10^6
-  frames per run; on a 2-core CPU this config trains 2 x 10^5 (stated in the results); for the
-  paper's budget use `collector.total_frames=1000000` with the GPU config or a sweep launcher.
+  The algorithm comparison: A2C, PPO, DQN and QR-DQN at their own defaults (configs/trainers/) on
+  the embedded default set, 10^6 frames each (the paper's budget), three seeds each. Each policy is
+  evaluated on every test scenario of the default set and on the fresh test sets of the
+  generalisation experiment (seed 20261220, used nowhere else: 100 scenarios per type A, B, cut-out).
 paper: {}
-baselines: [maintain, random]
+sets:
+  fresh: {sizes: {A: [0, 100], B: [0, 100], cutout: [0, 100]}, seed: 20261220}
+baselines: [maintain, random, rule-based]
 evaluate:
   all test scenarios: {set: default}
+  A (fresh): {set: fresh, kinds: [A]}
+  B (fresh): {set: fresh, kinds: [B]}
+  cutout (fresh): {set: fresh, kinds: [cutout]}
 runs:
-  - {label: A2C, algo: a2c, seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], overrides: [collector.total_frames=200000, env.batch_size=256, collector.frames_per_batch=4096, env.compile=false, eval.interval_frames=100000]}
-  - {label: PPO, algo: ppo, seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], overrides: [collector.total_frames=200000, env.batch_size=256, collector.frames_per_batch=4096, loss.minibatch_size=1024, env.compile=false, eval.interval_frames=100000]}
-  - {label: DQN, algo: dqn, seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], overrides: [collector.total_frames=200000, env.compile=false, eval.interval_frames=100000, explore.annealing_frames=100000]}
-  - {label: QR-DQN, algo: qrdqn, seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], overrides: [collector.total_frames=200000, env.compile=false, eval.interval_frames=100000, explore.annealing_frames=100000]}
+  - {label: A2C, algo: a2c, seeds: [0, 1, 2]}
+  - {label: PPO, algo: ppo, seeds: [0, 1, 2]}
+  - {label: DQN, algo: dqn, seeds: [0, 1, 2]}
+  - {label: QR-DQN, algo: qrdqn, seeds: [0, 1, 2]}
