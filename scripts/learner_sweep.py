@@ -106,6 +106,8 @@ SETTINGS = {
     "PPO, defaults": ["trainer=ppo"],
     "DQN, defaults": ["trainer=dqn"],
     "QR-DQN, defaults": ["trainer=qrdqn"],
+    "PPO, flat, warm start, learning rate 0.0001": ["trainer=ppo", "options.decision_period=0.1",
+                                                    "pretrain.teacher=rule-based", "optim.lr=0.0001"],
 }
 BASELINES = ("maintain", "random", "random-per-step", "untrained", "rule-based",
              # the constant policies that do best here: always the same option, the shield replacing it
