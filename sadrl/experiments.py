@@ -167,6 +167,7 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
     import importlib
 
     from sadrl.bench import machine_info
+    from sadrl.envs.metrics import REASONS
     from sadrl.evaluation_report import load_policy
     from sadrl.trainers.compose import compose_config, config_text
 
@@ -220,9 +221,8 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
                 evals[ev_label] = _figures(*load_policy(str(cfg.checkpoint.path), bank[0]), bank)
             results["runs"][key] = {"label": label, "algo": algo, "seed": seed, "frames": int(last["frames"]),
                                     "wall_s": wall, "commit": commit, "config": text, "eval": evals,
-                                    "train_shares": {k[len("train/share_"):]: v for k, v in last.items()
-                                                     if k.startswith("train/share_")
-                                                     and k != "train/share_sampled_not_greedy"}}
+                                    "train_shares": {r: last[f"train/share_{r}"] for r in REASONS
+                                                     if f"train/share_{r}" in last}}
             save()
     write_table(results, out / "table.md")
     _curves(out)

@@ -104,9 +104,9 @@ def teacher_rollout(env, pilot, teacher, frames: int, gamma: float, student=None
     if student is None:
         td.set("label", nxt.get("executed_option"))
     else:
-        flat_mask = td.get("action_mask").reshape(-1, td.get("action_mask").shape[-1])
+        mask = td.get("action_mask")
         asked = teacher(td.select("observation", "action_mask").clone()).get("option").reshape(-1)
-        td.set("label", safest_allowed(asked, flat_mask).reshape(td.shape))
+        td.set("label", safest_allowed(asked, mask.reshape(-1, mask.shape[-1])).reshape(td.shape))
     td.set("return", ret)
     td.set("finished", finished)
     flat = td.reshape(-1)
