@@ -102,6 +102,11 @@ SETTINGS = {
     "flat, warm start with 2 DAgger rounds only (one batch of A2C)": [
         "options.decision_period=0.1", "pretrain.teacher=rule-based", "pretrain.dagger_rounds=2",
         "collector.total_frames=2048"],
+    # the teacher: the rule-based driver where it solves a training scenario, the search's plan where not
+    "flat, warm start from the rule-based driver and the search only (one batch of A2C)": [
+        "options.decision_period=0.1", "pretrain.teacher=rule-based+search", "collector.total_frames=2048"],
+    "flat, warm start from the rule-based driver and the search, learning rate 0.0001": [
+        "options.decision_period=0.1", "pretrain.teacher=rule-based+search", "optim.lr=0.0001"],
     # the other trainers at their own defaults (configs/trainers/<algo>.yaml), 10^6 frames
     "PPO, defaults": ["trainer=ppo"],
     "DQN, defaults": ["trainer=dqn"],

@@ -97,11 +97,24 @@ def test_a_run_with_a_teacher_starts_from_it_and_logs_the_fit(tmp_path, algo):
     assert not all(torch.equal(warm[k], cold[k]) for k in warm)
 
 
+def test_a_run_taught_by_the_rule_based_driver_and_the_search_logs_what_each_solved(tmp_path):
+    # Random traffic, which the rule-based driver solves throughout: no plan is needed (the mixing
+    # itself: tests/test_teachers.py).
+    last = train(config(tmp_path, "collector.total_frames=320", "logger.backend=csv", "seed=5",
+                        "pretrain.teacher=rule-based+search", "pretrain.frames=6400", "pretrain.epochs=1",
+                        f"checkpoint.path={tmp_path}/taught.pt"), "a2c")
+    solved, planned = last["pretrain/teacher_rule_solved"], last["pretrain/teacher_planned"]
+    assert solved == 1.0 and planned == 0.0
+    assert last["pretrain/teacher_goal_share"] > 0.5 and last["pretrain/teacher_episodes"] > 0
+    assert last["pretrain/frames"] == 6400 and last["frames"] == 320
+
+
 @pytest.mark.parametrize("overrides, message", [
     (["pretrain.teacher=expert"], "pretrain.teacher must be one of none, rule-based"),
     (["pretrain.teacher=rule-based", "hierarchy=false"], "pretrain.teacher needs hierarchy=true"),
     (["pretrain.frames=0"], "pretrain.frames must be a whole number >= 1"),
     (["pretrain.dagger_rounds=-1"], "pretrain.dagger_rounds must be >= 0"),
+    (["pretrain.teacher=rule-based+search", "pretrain.dagger_rounds=1"], "dagger_rounds must be 0 with teacher"),
 ])
 def test_bad_warm_start_settings_stop_before_training(tmp_path, overrides, message):
     from sadrl.trainers.compose import typed

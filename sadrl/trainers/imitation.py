@@ -23,8 +23,10 @@ from torch import Tensor
 
 __all__ = ["TEACHERS", "PretrainConfig", "discounted_returns", "teacher_rollout", "imitate", "warm_start"]
 
-#: The teachers a run can start from (``none``: no warm start).
-TEACHERS = ("none", "rule-based")
+#: The teachers a run can start from (``none``: no warm start; ``rule-based+search``: the rule-based
+#: driver where it solves a training scenario, the search's plan where it does not,
+#: :func:`sadrl.modules.teachers.rule_based_with_search`).
+TEACHERS = ("none", "rule-based", "rule-based+search")
 
 
 @dataclass(frozen=True)
@@ -32,7 +34,8 @@ class PretrainConfig:
     """The warm start of A2C and PPO (``pretrain.*``).
 
     Attributes:
-        teacher: ``none`` (the default: no warm start) or ``rule-based``.
+        teacher: ``none`` (the default: no warm start), ``rule-based`` or ``rule-based+search``
+            (the search's plans answer only along their own episodes: no DAgger with it).
         frames: frames of the teacher's rollouts (a whole number >= 1; not counted in
             ``collector.total_frames``).
         epochs: passes over the teacher's decisions (and, with DAgger, over all decisions so far).
@@ -59,6 +62,9 @@ class PretrainConfig:
         for name, least in (("epochs", 1), ("minibatch_size", 1), ("dagger_rounds", 0)):
             if getattr(self, name) < least:
                 raise ValueError(f"PretrainConfig.{name} must be >= {least}, got {getattr(self, name)!r}")
+        if self.dagger_rounds and self.teacher == "rule-based+search":
+            raise ValueError("PretrainConfig.dagger_rounds must be 0 with teacher rule-based+search "
+                             "(a plan cannot label the states another driver reaches)")
         if not self.lr > 0:
             raise ValueError(f"PretrainConfig.lr must be > 0, got {self.lr!r}")
 
@@ -82,14 +88,17 @@ def discounted_returns(reward: Tensor, done: Tensor, gamma: float) -> tuple[Tens
 
 
 @torch.no_grad()
-def teacher_rollout(env, pilot, teacher, frames: int, gamma: float, student=None) -> TensorDictBase:
+def teacher_rollout(env, pilot, teacher, frames: int, gamma: float, student=None,
+                    stats: dict | None = None) -> TensorDictBase:
     """The decision steps of ``frames`` frames on ``env`` (flat), with ``"label"``, ``"return"`` and
     ``"finished"`` (:func:`discounted_returns`).
 
     Without ``student`` the teacher drives and ``"label"`` is the option the env executed. With
     one (DAgger) the student drives, its most likely option at its own decisions, and ``"label"``
     is the option the teacher would choose in each state the student reached (the shield's
-    nearest allowed one, :func:`~sadrl.modules.shield.safest_allowed`).
+    nearest allowed one, :func:`~sadrl.modules.shield.safest_allowed`). ``stats``, if given,
+    gets the driver's episodes that ended and the share of them that reached the goal
+    (``pretrain/teacher_episodes``, ``pretrain/teacher_goal_share``).
     """
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
@@ -101,6 +110,13 @@ def teacher_rollout(env, pilot, teacher, frames: int, gamma: float, student=None
         td = env.rollout(steps, hierarchical_policy(student or teacher, pilot), break_when_any_done=False)
     nxt = td.get("next")
     ret, finished = discounted_returns(nxt.get("reward")[..., 0], nxt.get("done")[..., 0], gamma)
+    if stats is not None:
+        from sadrl.envs.metrics import Termination
+
+        ended = nxt.get("done")[..., 0]
+        goals = int((ended & (nxt.get("termination") == int(Termination.GOAL_REACHED))).sum())
+        stats["pretrain/teacher_episodes"] = int(ended.sum())
+        stats["pretrain/teacher_goal_share"] = goals / max(int(ended.sum()), 1)
     if student is None:
         td.set("label", nxt.get("executed_option"))
     else:
@@ -155,12 +171,17 @@ def warm_start(cfg, env, pilot, actor, critic) -> dict:
     if p.teacher == "none":
         return {}
     from sadrl.modules.baselines import RuleBasedDriver
+    from sadrl.modules.teachers import rule_based_with_search
 
-    teacher = RuleBasedDriver()
-    data = teacher_rollout(env, pilot, teacher, p.frames, cfg.loss.gamma)
+    known = {}
+    if p.teacher == "rule-based+search":
+        teacher, known = rule_based_with_search(env, pilot)
+    else:
+        teacher = RuleBasedDriver()
+    data = teacher_rollout(env, pilot, teacher, p.frames, cfg.loss.gamma, stats=known)
     figures = imitate(actor, critic, data, p.epochs, p.minibatch_size, p.lr)
     for _ in range(p.dagger_rounds):
         data = torch.cat([data, teacher_rollout(env, pilot, teacher, p.frames, cfg.loss.gamma, student=actor)])
         figures = imitate(actor, critic, data, p.epochs, p.minibatch_size, p.lr)
     frames = p.frames * (1 + p.dagger_rounds)
-    return {**figures, "pretrain/frames": frames, "pretrain/decisions": int(data.shape[0])}
+    return {**known, **figures, "pretrain/frames": frames, "pretrain/decisions": int(data.shape[0])}

@@ -1,0 +1,101 @@
+"""Teachers for a warm start: drivers that know more than the policy will.
+
+:class:`PlanDriver` drives, in each sub-env whose scenario has one, the plan the solvability
+search found for it (:mod:`sadrl.scenarios.search`), and the fallback driver's option elsewhere.
+:func:`rule_based_with_search` makes the teacher the warm start calls ``rule-based+search``: the
+rule-based driver in the training scenarios it solves, the search's plan in those it does not,
+so that the clone sees, beside its teacher's habits, what would have reached the goal where its
+teacher fails. A plan is open loop (it knows the scenario's future): it answers only along its
+own episode, so this teacher cannot label the states another driver reaches (no DAgger).
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torch import Tensor
+
+from sadrl.scenarios.search import PLANS
+
+__all__ = ["PlanDriver", "rule_based_with_search"]
+
+
+class PlanDriver(TensorDictModuleBase):
+    """Sub-env ``i`` drives plan ``plans[scenario_i]`` (an index into :data:`~sadrl.scenarios.search.PLANS`),
+    or ``fallback``'s option where that is -1.
+
+    A plan's lane change is requested from its start time until the pilot has begun it, the
+    plan's longitudinal part throughout, as the search ran it. Which rows have begun their
+    change is the module's own state, cleared where an episode starts (``("state", "t")`` 0):
+    it follows one rollout of consecutive steps. It decides at every step (``decision_period = 0``).
+
+    Args:
+        plans: ``(S,)`` long, the plan of each scenario of the env's bank (-1: none).
+        fallback: the high-level module for the rows without a plan.
+        dt: the simulator's time step [s].
+    """
+
+    def __init__(self, plans: Tensor, fallback: TensorDictModuleBase, dt: float, out_key: str = "option"):
+        super().__init__()
+        self.plans, self.fallback, self.dt = plans.long(), fallback, float(dt)
+        self.decision_period = 0.0
+        self.keep = torch.tensor([p.option(False) for p in PLANS])
+        self.change = torch.tensor([p.option(p.lane != 0) for p in PLANS])
+        self.start = torch.tensor([p.start if p.lane != 0 else float("inf") for p in PLANS])
+        self.in_keys = sorted({*fallback.in_keys, ("state", "scenario"), ("state", "t"), ("pilot", "direction")},
+                              key=str)
+        self.out_keys = [out_key]
+        self._started: Tensor | None = None
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        option = self.fallback(tensordict).get(self.out_keys[0])
+        scen, t = tensordict.get(("state", "scenario")), tensordict.get(("state", "t"))
+        plan = self.plans.to(scen.device)[scen]
+        has = plan >= 0
+        p = plan.clamp_min(0)
+        if self._started is None or self._started.shape != t.shape or self._started.device != t.device:
+            self._started = torch.zeros_like(t, dtype=torch.bool)
+        started = (self._started & (t > 0)) | (tensordict.get(("pilot", "direction")).reshape(t.shape) != 0)
+        self._started = started
+        dev = scen.device
+        request = ~started & (t * self.dt >= self.start.to(dev)[p] - 1e-6)
+        planned = torch.where(request, self.change.to(dev)[p], self.keep.to(dev)[p])
+        return tensordict.set(self.out_keys[0], torch.where(has, planned, option))
+
+
+@torch.no_grad()
+def rule_based_with_search(env, pilot) -> tuple[PlanDriver, dict]:
+    """The rule-based driver where it reaches the goal in ``env``'s scenarios, the search's plan
+    where it does not (and the search finds one); returns it and its figures (the shares of the
+    bank's scenarios the rule-based driver solves and that get a plan)."""
+    from sadrl.evaluate import evaluate
+    from sadrl.envs.metrics import Termination
+    from sadrl.modules.baselines import RuleBasedDriver
+    from sadrl.scenarios.search import search
+
+    base = env.base_env
+    shield = base_shield_config(env)
+    rule = RuleBasedDriver(base.config.sensor_range)
+    bank = base.bank
+    result = evaluate(rule, bank, config=base.config, options=pilot.options, shield=shield, device=base.device)
+    fails = (result.codes != int(Termination.GOAL_REACHED)).cpu()
+    S = fails.numel()
+    plans = torch.full((S,), -1, dtype=torch.long)
+    if fails.any():
+        found = search(bank.to("cpu"), options=pilot.options, shield=shield,
+                       allowed=fails[:, None].expand(S, len(PLANS)))
+        plans = torch.where(fails, found.plan, plans)
+    figures = {"pretrain/teacher_rule_solved": float((~fails).float().mean()),
+               "pretrain/teacher_planned": float((plans >= 0).float().mean())}
+    return PlanDriver(plans, rule, pilot.dt), figures
+
+
+def base_shield_config(env):
+    """The shield config of a hierarchical env (its transform's :class:`~sadrl.modules.shield.Shield`)."""
+    from sadrl.modules.shield import Shield
+
+    for t in env.transform:
+        if isinstance(t, Shield):
+            return t.config
+    return None

@@ -1,0 +1,69 @@
+"""The search's plans as a teacher: a plan driven in the env reaches the goal the search found,
+its lane change is requested at its start time and once, and the rule-based driver keeps the
+scenarios it solves."""
+
+import torch
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from sadrl.envs.metrics import Termination
+from sadrl.modules.baselines import maintain_policy
+from sadrl.modules.hierarchy import hierarchical_policy, make_env
+from sadrl.modules.options import KEEP_LANE, split_option
+from sadrl.modules.teachers import PlanDriver, rule_based_with_search
+from sadrl.scenarios.builders import follow_lane, make_bank
+from sadrl.scenarios.search import PLANS, Plan, search
+
+from .scenarios import free_road_goal, stopped_car_ahead
+
+GOAL = int(Termination.GOAL_REACHED)
+
+
+def _episodes(bank, driver, steps):
+    """One episode of each scenario of ``bank`` (sub-env i plays scenario i): the rollout and each row's ending."""
+    env, pilot = make_env(bank, batch_size=bank.batch_size[0])
+    env.base_env.fix_scenarios(torch.arange(bank.batch_size[0]))
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        td = env.rollout(steps, hierarchical_policy(driver, pilot), break_when_any_done=False)
+    done, code = td["next", "done"][..., 0], td["next", "termination"]
+    first = done.float().argmax(1)
+    return td, code.gather(1, first[:, None])[:, 0]
+
+
+def test_a_plan_driven_in_the_env_reaches_the_goal_where_its_fallback_does_not():
+    bank = make_bank([stopped_car_ahead(gap=60.0, horizon=400), free_road_goal(goal=(150.0, 250.0))]).validate()
+    found = search(bank)
+    assert PLANS[found.plan[0].item()].lane != 0  # only a lane change passes the stopped car
+    plans = torch.tensor([found.plan[0].item(), -1])  # the free road: the fallback (maintain) drives
+    _, alone = _episodes(bank, maintain_policy(), 400)
+    _, taught = _episodes(bank, PlanDriver(plans, maintain_policy(), 0.1), 400)
+    assert alone[0] != GOAL and alone[1] == GOAL  # maintain (braked by the shield) stops behind the car
+    assert taught.tolist() == [GOAL, GOAL]
+
+
+def test_a_plans_lane_change_is_asked_for_from_its_start_until_the_pilot_begins_it():
+    bank = make_bank([free_road_goal(goal=(400.0, 500.0), horizon=300)]).validate()
+    late_left = PLANS.index(Plan(-1, 3.0, "maintain"))
+    td, _ = _episodes(bank, PlanDriver(torch.tensor([late_left]), maintain_policy(), 0.1), 60)
+    lateral = split_option(td["option"][0])[0]  # what the driver asked for at each step
+    asked = (lateral != KEEP_LANE).nonzero()[:, 0].tolist()
+    assert asked == [30]  # at 3.0 s, until the pilot has begun it: the step it was asked
+    assert (td["next", "pilot", "direction"][0, 31:45] != 0).all()  # the change runs on after the request
+
+
+def test_the_rule_based_driver_keeps_its_scenarios_and_the_search_fills_the_rest():
+    # A stopped car ahead and a crawling one in the left lane, where the rule-based driver turns
+    # (it comes to a standstill there), beside a free road it solves.
+    blocked = stopped_car_ahead(gap=60.0, horizon=400)
+    blocked.tracks.append(follow_lane(blocked.lanes[0], 110.0, 3.0, blocked.horizon + 1, blocked.dt))
+    bank = make_bank([free_road_goal(goal=(150.0, 250.0)), blocked]).validate()
+    env, pilot = make_env(bank, batch_size=2)
+    teacher, figures = rule_based_with_search(env, pilot)
+    from sadrl.evaluate import evaluate
+    from sadrl.modules.baselines import RuleBasedDriver
+
+    rule = evaluate(RuleBasedDriver(), bank).codes
+    assert rule.tolist() == [GOAL, int(Termination.STANDSTILL)]
+    assert (teacher.plans >= 0).tolist() == [False, True]  # a plan only where the rule-based driver fails
+    assert figures["pretrain/teacher_rule_solved"] == 0.5 and figures["pretrain/teacher_planned"] == 0.5
+    _, ends = _episodes(bank, teacher, 400)
+    assert ends.tolist() == [GOAL, GOAL]
