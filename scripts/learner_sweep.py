@@ -35,7 +35,7 @@ from sadrl.evaluate import evaluate  # noqa: E402
 from sadrl.evaluation_report import load_policy  # noqa: E402
 from sadrl.experiments import source_commit  # noqa: E402
 from sadrl.io import atomic_write_json  # noqa: E402
-from sadrl.scenarios.building import default_set_dir  # noqa: E402
+from sadrl.scenarios.building import default_set_dir, ensure_default_set  # noqa: E402
 from sadrl.scenarios.cache import load_set  # noqa: E402
 
 #: label -> overrides of the A2C trainer's config.
@@ -107,6 +107,11 @@ SETTINGS = {
         "options.decision_period=0.1", "pretrain.teacher=rule-based+search", "collector.total_frames=2048"],
     "flat, warm start from the rule-based driver and the search, learning rate 0.0001": [
         "options.decision_period=0.1", "pretrain.teacher=rule-based+search", "optim.lr=0.0001"],
+    # A2C from the clone kept near it: the KL divergence from the clone in the loss
+    "flat, warm start, learning rate 0.0001, KL to the clone 0.1": [
+        "options.decision_period=0.1", "pretrain.teacher=rule-based", "optim.lr=0.0001", "pretrain.kl_coeff=0.1"],
+    "flat, warm start, learning rate 0.0001, KL to the clone 1": [
+        "options.decision_period=0.1", "pretrain.teacher=rule-based", "optim.lr=0.0001", "pretrain.kl_coeff=1.0"],
     # the other trainers at their own defaults (configs/trainers/<algo>.yaml), 10^6 frames
     "PPO, defaults": ["trainer=ppo"],
     "DQN, defaults": ["trainer=dqn"],
@@ -188,7 +193,7 @@ def main() -> int:
         if args.source:
             label, overrides = f"{label}, trained on {Path(args.source).name}", [*overrides, f"scenarios.source={args.source}"]
             if not any((Path(args.source) / "test").rglob("*.xml*")):  # a set of training scenarios only
-                overrides.append(f"scenarios.test_source={default_set_dir()}")  # tests during training
+                overrides.append(f"scenarios.test_source={ensure_default_set()}")  # tests during training (built on first use)
         for seed in args.seeds:
             if (label, seed) in done:
                 continue

@@ -9,7 +9,7 @@ from sadrl.modules.hierarchy import make_env
 from sadrl.modules.networks import make_option_actor, make_value_network
 from sadrl.trainers.checkpoints import load_checkpoint
 from sadrl.trainers.compose import compose_config
-from sadrl.trainers.imitation import discounted_returns, imitate, teacher_rollout
+from sadrl.trainers.imitation import clone_prior, discounted_returns, imitate, kl_to_prior, teacher_rollout
 from tests.test_trainers import config, train
 
 
@@ -109,12 +109,74 @@ def test_a_run_taught_by_the_rule_based_driver_and_the_search_logs_what_each_sol
     assert last["pretrain/frames"] == 6400 and last["frames"] == 320
 
 
+def test_the_kl_to_the_clone_by_hand(teacher_data):
+    env, data = teacher_data
+    torch.manual_seed(2)
+    actor, other = make_option_actor(env), make_option_actor(env)
+    part = data[:64]
+    same = clone_prior(_cfg_with_kl(), actor, None)
+    assert same is not actor and not any(p.requires_grad for p in same.parameters())
+    assert kl_to_prior(same, actor, part).item() == pytest.approx(0.0, abs=1e-6)
+    with torch.no_grad():
+        p = same.get_dist(part.select("observation", "action_mask").clone()).probs
+        q = other.get_dist(part.select("observation", "action_mask").clone()).probs
+    mask = part.get("action_mask")
+    by_hand = sum(float(p[i, j] * (p[i, j].log() - q[i, j].log())) for i in range(64) for j in range(12) if mask[i, j]) / 64
+    kl = kl_to_prior(same, other, part)
+    assert kl.item() == pytest.approx(by_hand, rel=1e-4) and kl.item() > 0
+    kl.backward()  # the gradient reaches the actor, not the frozen clone
+    assert any(p.grad is not None for p in other.parameters()) and all(p.grad is None for p in same.parameters())
+
+
+def _cfg_with_kl():
+    from sadrl.trainers.compose import typed
+    from sadrl.trainers.config import A2CConfig
+
+    return typed(compose_config("a2c", ["pretrain.teacher=rule-based", "pretrain.kl_coeff=1"]), A2CConfig)
+
+
+def test_the_kl_term_keeps_the_trained_actor_near_its_clone_and_survives_a_resume(tmp_path):
+    common = ("logger.backend=csv", "seed=3", "optim.lr=0.01", "pretrain.teacher=rule-based",
+              "pretrain.frames=1600", "pretrain.epochs=2")
+    runs = {}
+    for name, coeff in (("free", 0.0), ("near", 3.0)):
+        last = train(config(tmp_path, *common, "collector.total_frames=1280", f"pretrain.kl_coeff={coeff}",
+                            f"checkpoint.path={tmp_path}/{name}.pt", f"logger.name={name}"))
+        runs[name] = load_checkpoint(tmp_path / f"{name}.pt")
+    assert "prior" not in runs["free"] and "train/loss_kl_to_clone" in last
+    env, data = _env_and_teacher_data()
+    clone, free, near = make_option_actor(env), make_option_actor(env), make_option_actor(env)
+    clone.load_state_dict(runs["near"]["prior"])
+    free.load_state_dict(runs["free"]["actor"])
+    near.load_state_dict(runs["near"]["actor"])
+    with torch.no_grad():
+        assert kl_to_prior(clone, near, data) < 0.5 * kl_to_prior(clone, free, data)
+    # A resumed run keeps near the same clone: the run cut in two is the whole run.
+    train(config(tmp_path, *common, "collector.total_frames=640", "pretrain.kl_coeff=3.0",
+                 f"checkpoint.path={tmp_path}/cut.pt", "logger.name=cut"))
+    train(config(tmp_path, *common, "collector.total_frames=1280", "pretrain.kl_coeff=3.0",
+                 f"checkpoint.path={tmp_path}/cut.pt", "logger.name=cut", f"resume={tmp_path}/cut.pt"))
+    cut = load_checkpoint(tmp_path / "cut.pt")
+    for key in ("prior", "actor"):
+        assert all(torch.equal(cut[key][k], runs["near"][key][k]) for k in cut[key]), key
+
+
+def _env_and_teacher_data():
+    from sadrl.scenarios.builders import random_traffic_bank
+
+    torch.manual_seed(0)
+    env, pilot = make_env(random_traffic_bank(8, seed=4), batch_size=8, seed=0)
+    return env, teacher_rollout(env, pilot, RuleBasedDriver(), 800, 0.99)
+
+
 @pytest.mark.parametrize("overrides, message", [
     (["pretrain.teacher=expert"], "pretrain.teacher must be one of none, rule-based"),
     (["pretrain.teacher=rule-based", "hierarchy=false"], "pretrain.teacher needs hierarchy=true"),
     (["pretrain.frames=0"], "pretrain.frames must be a whole number >= 1"),
     (["pretrain.dagger_rounds=-1"], "pretrain.dagger_rounds must be >= 0"),
     (["pretrain.teacher=rule-based+search", "pretrain.dagger_rounds=1"], "dagger_rounds must be 0 with teacher"),
+    (["pretrain.kl_coeff=1"], "kl_coeff needs a teacher"),
+    (["pretrain.teacher=rule-based", "pretrain.kl_coeff=-1"], "kl_coeff must be >= 0"),
 ])
 def test_bad_warm_start_settings_stop_before_training(tmp_path, overrides, message):
     from sadrl.trainers.compose import typed

@@ -9,19 +9,25 @@ Reinforcement learning then starts from those weights. The teacher's frames are 
 ``collector.total_frames``: a run reports both. With ``pretrain.dagger_rounds`` the fitted actor
 then drives, the teacher labels the states it reaches, and the fit runs again on all the data
 (DAgger: Ross, Gordon and Bagnell, 2011), which corrects the states a clone drifts into and its
-teacher never visited. The rollouts and the fit use the trainer's random state, so a seed gives
-the same warm start.
+teacher never visited. With ``pretrain.kl_coeff`` the reinforcement learning that follows keeps
+near the clone: its loss adds that coefficient times the mean KL divergence of the actor's
+options from those of a frozen copy of the fitted actor (:func:`clone_prior`,
+:func:`kl_to_prior`) at the batch's decisions, so that the policy leaves its teacher where the
+returns pay for it and not by drift. The rollouts and the fit use the trainer's random state, so
+a seed gives the same warm start.
 """
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDictBase
 from torch import Tensor
 
-__all__ = ["TEACHERS", "PretrainConfig", "discounted_returns", "teacher_rollout", "imitate", "warm_start"]
+__all__ = ["TEACHERS", "PretrainConfig", "discounted_returns", "teacher_rollout", "imitate", "warm_start",
+           "clone_prior", "kl_to_prior"]
 
 #: The teachers a run can start from (``none``: no warm start; ``rule-based+search``: the rule-based
 #: driver where it solves a training scenario, the search's plan where it does not,
@@ -44,6 +50,8 @@ class PretrainConfig:
             (0: behaviour cloning only).
         minibatch_size: decisions per gradient step.
         lr: Adam's learning rate for the fit.
+        kl_coeff: weight of the KL divergence from the clone in the loss of the reinforcement
+            learning that follows (0: none; needs a teacher).
     """
 
     teacher: str = "none"
@@ -52,6 +60,7 @@ class PretrainConfig:
     dagger_rounds: int = 0
     minibatch_size: int = 1024
     lr: float = 0.001
+    kl_coeff: float = 0.0
 
     def __post_init__(self):
         if self.teacher not in TEACHERS:
@@ -67,6 +76,10 @@ class PretrainConfig:
                              "(a plan cannot label the states another driver reaches)")
         if not self.lr > 0:
             raise ValueError(f"PretrainConfig.lr must be > 0, got {self.lr!r}")
+        if not self.kl_coeff >= 0:
+            raise ValueError(f"PretrainConfig.kl_coeff must be >= 0, got {self.kl_coeff!r}")
+        if self.kl_coeff and self.teacher == "none":
+            raise ValueError("PretrainConfig.kl_coeff needs a teacher (pretrain.teacher): there is no clone to keep near")
 
 
 def discounted_returns(reward: Tensor, done: Tensor, gamma: float) -> tuple[Tensor, Tensor]:
@@ -185,3 +198,26 @@ def warm_start(cfg, env, pilot, actor, critic) -> dict:
         figures = imitate(actor, critic, data, p.epochs, p.minibatch_size, p.lr)
     frames = p.frames * (1 + p.dagger_rounds)
     return {**known, **figures, "pretrain/frames": frames, "pretrain/decisions": int(data.shape[0])}
+
+
+def clone_prior(cfg, actor, resume: dict | None):
+    """A frozen copy of ``actor`` as the warm start left it (``pretrain.kl_coeff`` > 0), or of the one a
+    resumed run's checkpoint holds; None without a KL term."""
+    if not cfg.pretrain.kl_coeff:
+        return None
+    prior = copy.deepcopy(actor)
+    if resume:
+        if "prior" not in resume:
+            raise ValueError("the checkpoint holds no clone to keep near (it was saved with pretrain.kl_coeff=0)")
+        prior.load_state_dict(resume["prior"])
+    return prior.requires_grad_(False)
+
+
+def kl_to_prior(prior, actor, decisions: TensorDictBase) -> Tensor:
+    """The mean over ``decisions`` of ``KL(prior || actor)`` over the options the shield allows there."""
+    with torch.no_grad():
+        ref = prior.get_dist(decisions.select("observation", "action_mask").clone()).logits
+    own = actor.get_dist(decisions.select("observation", "action_mask").clone()).logits
+    mask = decisions.get("action_mask")
+    kl = torch.where(mask, ref.exp() * (ref - own), 0.0).sum(-1)
+    return kl.mean()

@@ -21,7 +21,7 @@ from sadrl.trainers.checkpoints import restore_training, resumed, save_checkpoin
 from sadrl.trainers.compose import command, config_text, typed
 from sadrl.trainers.config import PPOConfig, CriticSteps
 from sadrl.trainers.evaluation import crossed, test_due, test_figures
-from sadrl.trainers.imitation import warm_start
+from sadrl.trainers.imitation import clone_prior, kl_to_prior, warm_start
 from sadrl.trainers.media import log_test_media
 from sadrl.trainers.progress import Progress
 from sadrl.trainers.returns import decision_advantages
@@ -59,6 +59,7 @@ def main(cfg: DictConfig | PPOConfig) -> dict:
         torch.set_rng_state(resume["rng"])
     # A fresh run starts from a teacher's decisions where pretrain.teacher names one (behaviour cloning).
     warm = {} if resume else warm_start(cfg, env, pilot, actor, critic)
+    prior = clone_prior(cfg, actor, resume)  # the clone to keep near (pretrain.kl_coeff), or None
 
     # The logger, the collector of the frames left (running the policy: actor, decision rule, pilot).
     run, logger = open_run(cfg, "ppo", resume)
@@ -69,7 +70,8 @@ def main(cfg: DictConfig | PPOConfig) -> dict:
         restore_training(resume, stats, env, collector)
 
     def checkpoint(at: int) -> None:
-        learner = {"actor": actor.state_dict(), "critic": critic.state_dict(), "optim": optim.state_dict()}
+        learner = {"actor": actor.state_dict(), "critic": critic.state_dict(), "optim": optim.state_dict(),
+                   **({"prior": prior.state_dict()} if prior is not None else {})}
         save_checkpoint(cfg.checkpoint.path, training_state("ppo", at, learner, stats, run, env, collector, text))
 
     progress, log = Progress(cfg.collector.total_frames, frames), {}
@@ -91,6 +93,9 @@ def main(cfg: DictConfig | PPOConfig) -> dict:
                     every_step = cfg.loss.critic_steps is CriticSteps.all
                     critic_loss = loss.loss_critic(steps[step_idx])[0].mean() if every_step else out["loss_critic"]
                     total = out["loss_objective"] + critic_loss + out.get("loss_entropy", 0.0)  # none without a bonus
+                    if prior is not None:
+                        out["loss_kl_to_clone"] = kl_to_prior(prior, actor, decisions[idx])
+                        total = total + cfg.pretrain.kl_coeff * out["loss_kl_to_clone"]
                     grad_norm = gradient_step(loss, optim, total, cfg.optim.max_grad_norm)
             collector.update_policy_weights_()
             scalars.update({f"train/{k}": v.item() for k, v in out.detach().items() if k.startswith("loss_")})
