@@ -35,6 +35,7 @@ from sadrl.evaluate import evaluate  # noqa: E402
 from sadrl.evaluation_report import load_policy  # noqa: E402
 from sadrl.experiments import source_commit  # noqa: E402
 from sadrl.io import atomic_write_json  # noqa: E402
+from sadrl.modules.shield import ShieldConfig  # noqa: E402
 from sadrl.scenarios.building import default_set_dir, ensure_default_set  # noqa: E402
 from sadrl.scenarios.cache import load_set  # noqa: E402
 
@@ -112,6 +113,15 @@ SETTINGS = {
         "options.decision_period=0.1", "pretrain.teacher=rule-based", "optim.lr=0.0001", "pretrain.kl_coeff=0.1"],
     "flat, warm start, learning rate 0.0001, KL to the clone 1": [
         "options.decision_period=0.1", "pretrain.teacher=rule-based", "optim.lr=0.0001", "pretrain.kl_coeff=1.0"],
+    # the shield holds the ego to stopping within what it sees (a lane without a lead: a stopped
+    # vehicle at the sensor range), which caps the speed near 38 m/s
+    "defaults, shield stops within sight": ["shield.stop_within_sight=true"],
+    "flat, warm start only (one batch of A2C), shield stops within sight": [
+        "options.decision_period=0.1", "pretrain.teacher=rule-based", "collector.total_frames=2048",
+        "shield.stop_within_sight=true"],
+    "flat, warm start, learning rate 0.0001, shield stops within sight": [
+        "options.decision_period=0.1", "pretrain.teacher=rule-based", "optim.lr=0.0001",
+        "shield.stop_within_sight=true"],
     # the other trainers at their own defaults (configs/trainers/<algo>.yaml), 10^6 frames
     "PPO, defaults": ["trainer=ppo"],
     "DQN, defaults": ["trainer=dqn"],
@@ -121,7 +131,11 @@ SETTINGS = {
 }
 BASELINES = ("maintain", "random", "random-per-step", "untrained", "rule-based",
              # the constant policies that do best here: always the same option, the shield replacing it
-             "change_left/accelerate", "change_left/maintain", "change_right/accelerate", "change_right/maintain")
+             "change_left/accelerate", "change_left/maintain", "change_right/accelerate", "change_right/maintain",
+             # the rule-based driver under the shield that holds it to stopping within sight
+             "rule-based, shield stops within sight")
+#: Baselines evaluated under a shield of their own: name -> (policy, shield).
+BASELINE_SHIELDS = {"rule-based, shield stops within sight": ("rule-based", ShieldConfig(stop_within_sight=True))}
 
 
 def test_banks(folders: list[str]) -> dict[str, object]:
@@ -136,10 +150,11 @@ def test_banks(folders: list[str]) -> dict[str, object]:
 
 
 def evaluate_policy(spec: str, banks: dict) -> dict:
+    spec, shield = BASELINE_SHIELDS.get(spec, (spec, None))
     out = {}
     for kind, bank in banks.items():
         policy, hierarchical = load_policy(spec, bank)
-        result = evaluate(policy, bank, hierarchical=hierarchical)
+        result = evaluate(policy, bank, hierarchical=hierarchical, shield=shield)
         out[kind] = {"episodes": result.episodes, "shares": result.shares}
     return out
 
@@ -161,7 +176,10 @@ def train_once(overrides: list[str], seed: int, workdir: Path) -> tuple[Path, fl
     wall = time.perf_counter() - t0
     if done.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed:\n{done.stderr[-2000:]}")
-    return ckpt, wall, {"trainer": trainer,
+    # The warm start's figures (the teacher's, the fit's), the last value of each in the run's CSV files.
+    pretrain = {f"pretrain/{p.stem}": float(p.read_text().split()[-1].split(",")[-1])
+                for p in sorted((workdir / "runs").rglob("pretrain/*.csv"))}
+    return ckpt, wall, {"trainer": trainer, **({"pretrain": pretrain} if pretrain else {}),
                         "command": " ".join([f"python -m sadrl.trainers.{trainer}", *overrides, f"seed={seed}"])}
 
 

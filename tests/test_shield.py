@@ -206,7 +206,33 @@ def test_following_distance_rule_against_a_hand_computation(gap, expected):
     assert {o.split("/")[1] for o in allowed(off.reset())} == {"accelerate", "maintain", "brake", "hard_brake"}
 
 
-def test_following_distance_rule_keeps_the_least_unsafe_option_when_none_is_safe():
+@pytest.mark.parametrize("speed, expected", [
+    (37.0, {"accelerate", "maintain", "brake", "hard_brake"}),
+    (38.5, {"brake", "hard_brake"}),
+])
+def test_stopping_within_sight_against_a_hand_computation(speed, expected):
+    """An empty one-lane road seen 100 m ahead, as if a stopped vehicle stood there: needed =
+    travelled in 0.1 s + the stop from the speed then at 8 m/s^2 + 5 m. At 37 m/s: maintain 3.7 +
+    85.56 + 5 = 94.3 m, accelerate 95.0 m, both within 100 m. At 38.5 m/s: maintain 3.85 + 92.64
+    + 5 = 101.5 m and accelerate 102.2 m, beyond; brake 3.83 + 90.96 + 5 = 99.8 m and hard brake
+    97.6 m, within."""
+    sc = free_road_goal(speed=speed, goal=(990.0, 1000.0), horizon=300, num_lanes=1, lane=0)
+    on, _ = make_env(bank(sc), shield=ShieldConfig(stop_within_sight=True))
+    assert {o.split("/")[1] for o in allowed(on.reset())} == expected
+    off, _ = make_env(bank(sc), shield=ShieldConfig())  # an empty lane is free
+    assert {o.split("/")[1] for o in allowed(off.reset())} == {"accelerate", "maintain", "brake", "hard_brake"}
+
+
+def test_stopping_within_sight_caps_the_speed_of_a_driver_that_always_accelerates():
+    sc = free_road_goal(speed=34.0, goal=(1900.0, 2000.0), horizon=300, num_lanes=3, lane=1)
+    top = {}
+    for rule in (False, True):
+        accelerate = option_index("keep_lane", "accelerate")
+        steps, _, _ = drive(bank(sc), lambda t: accelerate, 200, shield=ShieldConfig(stop_within_sight=rule))
+        top[rule] = max(float(td["next", "state", "ego", "v"].max()) for td in steps)
+    assert top[False] > 40.0  # 20 s at 1.5 m/s^2 from 34 m/s, nothing in the way
+    assert 37.5 < top[True] < 38.6  # the speed the hand computation above allows
+
     sc = free_road_goal(speed=30.0, goal=(990.0, 1000.0), horizon=300, num_lanes=1, lane=0)
     sc.tracks = [follow_lane(sc.lanes[0], 50.0 + 4.508 + 3.0, 30.0, sc.horizon + 1, sc.dt)]  # 3 m < 5 m
     env, _ = make_env(bank(sc), shield=ShieldConfig(lead_decel=8.0))

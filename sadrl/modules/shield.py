@@ -17,7 +17,9 @@ those that collide latest stay allowed). Following distance (``lead_decel``, aft
 option is also unsafe where, once it has run for ``reaction_time``, braking as hard as the
 hardest option could not stop the ego ``min_gap`` behind the lead of the lane it drives in,
 should the lead brake at ``lead_decel``: the prediction above assumes constant speeds, and a lead
-that brakes, or cuts out to reveal a slower vehicle, needs that margin.
+that brakes, or cuts out to reveal a slower vehicle, needs that margin. With
+``stop_within_sight`` a lane with no lead in view is held to the same rule against a stopped
+vehicle at the end of the sensor range.
 
 Pure functions of the observation (read through :func:`~sadrl.envs.observation.decode_ego` and
 :func:`~sadrl.envs.observation.decode_neighbors`) compute the mask (:func:`option_mask`), with the
@@ -64,6 +66,11 @@ class ShieldConfig:
             in, should the lead brake at this deceleration [m/s^2] (RSS's longitudinal rule; the
             default, 8, is the hard-brake option's). 0: off.
         reaction_time: the time an option runs before the ego could brake [s].
+        stop_within_sight: with the following-distance rule, a lane without a lead in view
+            counts as if a stopped vehicle stood at the end of the sensor range in it: the ego
+            must always be able to stop within what it sees (the assured clear distance ahead),
+            which caps its speed (about 38 m/s at the defaults: 100 m of view, 8 m/s^2, 5 m).
+            Off by default.
     """
 
     min_gap: float = 5.0
@@ -73,6 +80,7 @@ class ShieldConfig:
     enabled: bool = True
     lead_decel: float = 8.0
     reaction_time: float = 0.1
+    stop_within_sight: bool = False
 
     def __post_init__(self):
         for name in ("min_gap", "min_ttc", "horizon"):
@@ -224,7 +232,8 @@ def _option_mask_core(ego: Tensor, neighbors: Tensor, direction: Tensor, target:
     collision_time = torch.cat(rows, dim=0)  # (12, B), option order
     if cfg.lead_decel > 0:
         collision_time = torch.minimum(collision_time, following_times(v, gap, rel, present, accel, cfg, direction,
-                                                                             active & ~crossed, -min(options.accelerations)))
+                                                                             active & ~crossed, -min(options.accelerations),
+                                                                             sensor_range if cfg.stop_within_sight else None))
     lat_mask = torch.cat([ok.expand(n_lon, -1) for ok in lat_ok], dim=0)
     masked = torch.where(lat_mask, collision_time, -torch.inf)
     best = masked[0]
