@@ -319,6 +319,23 @@ def learner_table(name: str = "sweep", also: tuple[str, str] | None = None, drop
     return "\n".join(lines)
 
 
+def top_speeds_table() -> str:
+    """``scripts/top_speeds.py``'s rows: how fast each policy drives on each test type."""
+    f = ROOT / "results" / "learner" / "top-speeds.json"
+    if not f.exists():
+        return "_No results yet: run `python scripts/top_speeds.py`._"
+    data = json.loads(f.read_text())
+    lines = [f"| policy | type | episodes | top speed, median [m/s] | 90th percentile | highest | above {data['above']:g} m/s | G |",
+             "|---|---|---:|---:|---:|---:|---:|---:|"]
+    for r in data["rows"]:
+        lines.append(f"| {r['policy']} | {r['kind']} | {r['episodes']} | {r['median']:.1f} | {r['p90']:.1f} | {r['max']:.1f} "
+                     f"| {100 * r['share_above']:.0f} % | {100 * r['goal']:.0f} % |")
+    m = data["machine"]
+    lines += ["", f"Greedy episodes on the test split of `{data['set']}`, the top speed of each; commit "
+              f"{data['commit'][:7]}, {m['cpu']}; command `{data['command']}`."]
+    return "\n".join(lines)
+
+
 BEFORE_RETIMING = (" Measured before the real-road egos were read at their recordings' true time step: their column"
                    " is left out (see the table of the following-distance rule for real-road egos); the shield"
                    " had no following-distance rule then.")
@@ -333,7 +350,7 @@ TABLES = {"learner": lambda: learner_table(drop=("real",), note=BEFORE_RETIMING)
           "learner-discount": lambda: learner_table("discount", ("current", "defaults")),
           "learner-algorithms": lambda: learner_table("algorithms", ("current", "defaults")),
           "learner-warm": lambda: learner_table("warm", ("current", "defaults")),
-          "learner-shield": lambda: learner_table("shield"),
+          "learner-shield": lambda: learner_table("shield"), "learner-speeds": top_speeds_table,
           "learner-cutout": lambda: learner_table("cutout", ("shield", "defaults: 1 s, 256x8, following-distance rule")), "real-road": real_road_table, "reactive": reactive_table, "bench-a2c": a2c_bench_table, "bench-env": lambda: bench_table("env"), "default-set": default_set_table,
           "bench-stack": lambda: bench_table("stack"), "baselines": baselines_table, "bench-evaluate": evaluate_table,
           "bench-build": build_table, "bench-bare-loop": bare_loop_table}

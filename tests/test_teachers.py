@@ -9,7 +9,7 @@ from sadrl.envs.metrics import Termination
 from sadrl.modules.baselines import maintain_policy
 from sadrl.modules.hierarchy import hierarchical_policy, make_env
 from sadrl.modules.options import KEEP_LANE, split_option
-from sadrl.modules.teachers import PlanDriver, rule_based_with_search
+from sadrl.trainers.teachers import PlanDriver, rule_based_with_search
 from sadrl.scenarios.builders import follow_lane, make_bank
 from sadrl.scenarios.search import PLANS, Plan, search
 

@@ -31,7 +31,7 @@ __all__ = ["TEACHERS", "PretrainConfig", "discounted_returns", "teacher_rollout"
 
 #: The teachers a run can start from (``none``: no warm start; ``rule-based+search``: the rule-based
 #: driver where it solves a training scenario, the search's plan where it does not,
-#: :func:`sadrl.modules.teachers.rule_based_with_search`).
+#: :func:`sadrl.trainers.teachers.rule_based_with_search`).
 TEACHERS = ("none", "rule-based", "rule-based+search")
 
 
@@ -184,7 +184,7 @@ def warm_start(cfg, env, pilot, actor, critic) -> dict:
     if p.teacher == "none":
         return {}
     from sadrl.modules.baselines import RuleBasedDriver
-    from sadrl.modules.teachers import rule_based_with_search
+    from sadrl.trainers.teachers import rule_based_with_search
 
     known = {}
     if p.teacher == "rule-based+search":
