@@ -122,6 +122,9 @@ SETTINGS = {
     "flat, warm start, learning rate 0.0001, shield stops within sight": [
         "options.decision_period=0.1", "pretrain.teacher=rule-based", "optim.lr=0.0001",
         "shield.stop_within_sight=true"],
+    "flat, warm start, learning rate 0.0001, shield stops within sight, 2x10^6 frames": [
+        "options.decision_period=0.1", "pretrain.teacher=rule-based", "optim.lr=0.0001",
+        "shield.stop_within_sight=true", "collector.total_frames=2e6"],
     # the other trainers at their own defaults (configs/trainers/<algo>.yaml), 10^6 frames
     "PPO, defaults": ["trainer=ppo"],
     "DQN, defaults": ["trainer=dqn"],
