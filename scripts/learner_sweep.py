@@ -122,6 +122,10 @@ SETTINGS = {
     "flat, warm start, learning rate 0.0001, shield stops within sight": [
         "options.decision_period=0.1", "pretrain.teacher=rule-based", "optim.lr=0.0001",
         "shield.stop_within_sight=true"],
+    # the shield's speed limit: no accelerating at or above 130 km/h (UN R157's lane-keeping systems)
+    "defaults, speed limit 130 km/h": ["shield.max_speed=36.1"],
+    "flat, warm start, learning rate 0.0001, speed limit 130 km/h": [
+        "options.decision_period=0.1", "pretrain.teacher=rule-based", "optim.lr=0.0001", "shield.max_speed=36.1"],
     "flat, warm start, learning rate 0.0001, shield stops within sight, 2x10^6 frames": [
         "options.decision_period=0.1", "pretrain.teacher=rule-based", "optim.lr=0.0001",
         "shield.stop_within_sight=true", "collector.total_frames=2e6"],
@@ -136,9 +140,10 @@ BASELINES = ("maintain", "random", "random-per-step", "untrained", "rule-based",
              # the constant policies that do best here: always the same option, the shield replacing it
              "change_left/accelerate", "change_left/maintain", "change_right/accelerate", "change_right/maintain",
              # the rule-based driver under the shield that holds it to stopping within sight
-             "rule-based, shield stops within sight")
+             "rule-based, shield stops within sight", "rule-based, speed limit 130 km/h")
 #: Baselines evaluated under a shield of their own: name -> (policy, shield).
-BASELINE_SHIELDS = {"rule-based, shield stops within sight": ("rule-based", ShieldConfig(stop_within_sight=True))}
+BASELINE_SHIELDS = {"rule-based, shield stops within sight": ("rule-based", ShieldConfig(stop_within_sight=True)),
+                    "rule-based, speed limit 130 km/h": ("rule-based", ShieldConfig(max_speed=36.1))}
 
 
 def test_banks(folders: list[str]) -> dict[str, object]:

@@ -19,7 +19,8 @@ hardest option could not stop the ego ``min_gap`` behind the lead of the lane it
 should the lead brake at ``lead_decel``: the prediction above assumes constant speeds, and a lead
 that brakes, or cuts out to reveal a slower vehicle, needs that margin. With
 ``stop_within_sight`` a lane with no lead in view is held to the same rule against a stopped
-vehicle at the end of the sensor range.
+vehicle at the end of the sensor range. Speed (``max_speed``, off by default): no accelerating
+at or above it.
 
 Pure functions of the observation (read through :func:`~sadrl.envs.observation.decode_ego` and
 :func:`~sadrl.envs.observation.decode_neighbors`) compute the mask (:func:`option_mask`), with the
@@ -71,6 +72,8 @@ class ShieldConfig:
             must always be able to stop within what it sees (the assured clear distance ahead),
             which caps its speed (about 38 m/s at the defaults: 100 m of view, 8 m/s^2, 5 m).
             Off by default.
+        max_speed: if positive, the accelerating longitudinal part is masked at or above this
+            speed [m/s] (e.g. 36.1, the 130 km/h of UN R157's lane-keeping systems); 0: no limit.
     """
 
     min_gap: float = 5.0
@@ -81,12 +84,13 @@ class ShieldConfig:
     lead_decel: float = 8.0
     reaction_time: float = 0.1
     stop_within_sight: bool = False
+    max_speed: float = 0.0
 
     def __post_init__(self):
         for name in ("min_gap", "min_ttc", "horizon"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"ShieldConfig.{name} must be positive, got {getattr(self, name)}")
-        for name in ("lead_decel", "reaction_time"):
+        for name in ("lead_decel", "reaction_time", "max_speed"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"ShieldConfig.{name} must be >= 0, got {getattr(self, name)}")
 
@@ -234,6 +238,9 @@ def _option_mask_core(ego: Tensor, neighbors: Tensor, direction: Tensor, target:
         collision_time = torch.minimum(collision_time, following_times(v, gap, rel, present, accel, cfg, direction,
                                                                              active & ~crossed, -min(options.accelerations),
                                                                              sensor_range if cfg.stop_within_sight else None))
+    if cfg.max_speed > 0:  # accelerating at or above the limit counts as sooner than any collision
+        over = (accel[:, None] > 0) & (v >= cfg.max_speed)  # (4, B)
+        collision_time = torch.where(over.repeat(len(lat_ok), 1), -1.0, collision_time)
     lat_mask = torch.cat([ok.expand(n_lon, -1) for ok in lat_ok], dim=0)
     masked = torch.where(lat_mask, collision_time, -torch.inf)
     best = masked[0]
