@@ -228,7 +228,7 @@ def main() -> int:
                 result = evaluate_policy(str(ckpt), banks)
                 state = torch.load(ckpt, weights_only=True, map_location="cpu")
                 if args.keep:
-                    kept = Path(args.keep) / label.replace(" ", "").replace(",", "_") / f"seed{seed}.pt"
+                    kept = Path(args.keep) / label.replace(" ", "").replace(",", "_").replace("/", "-") / f"seed{seed}.pt"
                     kept.parent.mkdir(parents=True, exist_ok=True)
                     shutil.copy2(ckpt, kept)
             data["runs"].append({"setting": label, "overrides": overrides, "seed": seed, "wall_s": wall,
