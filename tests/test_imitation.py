@@ -135,6 +135,7 @@ def _cfg_with_kl():
     return typed(compose_config("a2c", ["pretrain.teacher=rule-based", "pretrain.kl_coeff=1"]), A2CConfig)
 
 
+@pytest.mark.slow
 def test_the_kl_term_keeps_the_trained_actor_near_its_clone_and_survives_a_resume(tmp_path):
     common = ("logger.backend=csv", "seed=3", "optim.lr=0.01", "pretrain.teacher=rule-based",
               "pretrain.frames=1600", "pretrain.epochs=2")
