@@ -111,6 +111,8 @@ SETTINGS = {
     # A2C from the clone kept near it: the KL divergence from the clone in the loss
     "flat, warm start, learning rate 0.0001, KL to the clone 0.1": [
         "options.decision_period=0.1", "pretrain.teacher=rule-based", "optim.lr=0.0001", "pretrain.kl_coeff=0.1"],
+    "flat, warm start, learning rate 0.0001, KL to the clone 0.003": [
+        "options.decision_period=0.1", "pretrain.teacher=rule-based", "optim.lr=0.0001", "pretrain.kl_coeff=0.003"],
     "flat, warm start, learning rate 0.0001, KL to the clone 0.01": [
         "options.decision_period=0.1", "pretrain.teacher=rule-based", "optim.lr=0.0001", "pretrain.kl_coeff=0.01"],
     "flat, warm start, learning rate 0.0001, KL to the clone 1": [
