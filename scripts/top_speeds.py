@@ -11,12 +11,12 @@ which braking at 8 m/s^2 no longer stops within 100 m of view) and G.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))
 
 import torch  # noqa: E402
 from torchrl.envs.utils import ExplorationType, set_exploration_type  # noqa: E402
@@ -27,7 +27,7 @@ from sadrl.evaluation_report import load_policy  # noqa: E402
 from sadrl.experiments import source_commit  # noqa: E402
 from sadrl.io import atomic_write_json  # noqa: E402
 from sadrl.modules.hierarchy import hierarchical_policy, make_env  # noqa: E402
-from sadrl.scenarios.cache import load_set  # noqa: E402
+from learner_sweep import test_banks  # noqa: E402  (scripts/, beside this file)
 
 
 @torch.no_grad()
@@ -55,8 +55,7 @@ def main() -> int:
     ap.add_argument("--json", default="results/learner/top-speeds.json")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    kinds = json.loads((Path(args.set) / "manifest.json").read_text())["splits"]["test"]
-    banks = {k: load_set(args.set, "test", kinds=[k]) for k, part in kinds.items() if part["count"] > 0}
+    banks = test_banks([args.set])
     rows = []
     for item in args.policies:
         label, spec = item.split("=", 1)

@@ -188,7 +188,7 @@ def warm_start(cfg, env, pilot, actor, critic) -> dict:
 
     known = {}
     if p.teacher == "rule-based+search":
-        teacher, known = rule_based_with_search(env, pilot)
+        teacher, known = rule_based_with_search(env, pilot, cfg.shield)
     else:
         teacher = RuleBasedDriver()
     data = teacher_rollout(env, pilot, teacher, p.frames, cfg.loss.gamma, stats=known)

@@ -65,17 +65,17 @@ class PlanDriver(TensorDictModuleBase):
 
 
 @torch.no_grad()
-def rule_based_with_search(env, pilot) -> tuple[PlanDriver, dict]:
+def rule_based_with_search(env, pilot, shield=None) -> tuple[PlanDriver, dict]:
     """The rule-based driver where it reaches the goal in ``env``'s scenarios, the search's plan
     where it does not (and the search finds one); returns it and its figures (the shares of the
-    bank's scenarios the rule-based driver solves and that get a plan)."""
+    bank's scenarios the rule-based driver solves and that get a plan). ``shield``: the env's
+    :class:`~sadrl.modules.shield.ShieldConfig` (None: the defaults), which both runs use."""
     from sadrl.evaluate import evaluate
     from sadrl.envs.metrics import Termination
     from sadrl.modules.baselines import RuleBasedDriver
     from sadrl.scenarios.search import search
 
     base = env.base_env
-    shield = base_shield_config(env)
     rule = RuleBasedDriver(base.config.sensor_range)
     bank = base.bank
     result = evaluate(rule, bank, config=base.config, options=pilot.options, shield=shield, device=base.device)
@@ -90,12 +90,3 @@ def rule_based_with_search(env, pilot) -> tuple[PlanDriver, dict]:
                "pretrain/teacher_planned": float((plans >= 0).float().mean())}
     return PlanDriver(plans, rule, pilot.dt), figures
 
-
-def base_shield_config(env):
-    """The shield config of a hierarchical env (its transform's :class:`~sadrl.modules.shield.Shield`)."""
-    from sadrl.modules.shield import Shield
-
-    for t in env.transform:
-        if isinstance(t, Shield):
-            return t.config
-    return None
