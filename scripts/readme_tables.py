@@ -336,6 +336,28 @@ def top_speeds_table() -> str:
     return "\n".join(lines)
 
 
+def failure_modes_table() -> str:
+    """``scripts/failure_modes.py``'s rows: the episodes that miss the goal, by ending and by their lane changes."""
+    f = ROOT / "results" / "learner" / "failure-modes.json"
+    if not f.exists():
+        return "_No results yet: run `python scripts/failure_modes.py`._"
+    data = json.loads(f.read_text())
+    endings = ("collision", "standstill", "timeout", "offroad")
+    patterns = ("kept the lane", "two or more changes", "an abort", "ended during a change", "collision after an abort")
+    lines = ["| policy | type | episodes | G | missed | " + " | ".join(endings) + " | " + " | ".join(patterns) + " |",
+             "|---|---|---:|---:|---:|" + "---:|" * (len(endings) + len(patterns))]
+    for r in data["rows"]:
+        cells = [str(r["endings"][e]) for e in endings] + [str(r["patterns"][p]) for p in patterns]
+        lines.append(f"| {r['policy']} | {r['kind']} | {r['episodes']} | {100 * r['goal']:.0f} % | {r['failures']} | "
+                     + " | ".join(cells) + " |")
+    m = data["machine"]
+    lines += ["", f"Greedy episodes on the test split of `{data['set']}`; the columns after \"missed\" count the "
+              f"episodes that missed the goal: by ending, then by their lane changes (none started; two or more "
+              f"started; one aborted by the shield; a change or its return still running at the end; a collision "
+              f"after an abort). Commit {data['commit'][:7]}, {m['cpu']}; command `{data['command']}`."]
+    return "\n".join(lines)
+
+
 BEFORE_RETIMING = (" Measured before the real-road egos were read at their recordings' true time step: their column"
                    " is left out (see the table of the following-distance rule for real-road egos); the shield"
                    " had no following-distance rule then.")
@@ -351,6 +373,7 @@ TABLES = {"learner": lambda: learner_table(drop=("real",), note=BEFORE_RETIMING)
           "learner-algorithms": lambda: learner_table("algorithms", ("current", "defaults")),
           "learner-warm": lambda: learner_table("warm", ("current", "defaults")),
           "learner-shield": lambda: learner_table("shield"), "learner-speeds": top_speeds_table,
+          "learner-failures": failure_modes_table,
           "learner-cutout": lambda: learner_table("cutout", ("shield", "defaults: 1 s, 256x8, following-distance rule")), "real-road": real_road_table, "reactive": reactive_table, "bench-a2c": a2c_bench_table, "bench-env": lambda: bench_table("env"), "default-set": default_set_table,
           "bench-stack": lambda: bench_table("stack"), "baselines": baselines_table, "bench-evaluate": evaluate_table,
           "bench-build": build_table, "bench-bare-loop": bare_loop_table}

@@ -19,29 +19,21 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 
 import torch  # noqa: E402
-from torchrl.envs.utils import ExplorationType, set_exploration_type  # noqa: E402
 
 from sadrl.bench import machine_info  # noqa: E402
 from sadrl.envs.metrics import Termination  # noqa: E402
+from sadrl.episode_stats import first_episode, greedy_rollout  # noqa: E402
 from sadrl.evaluation_report import load_policy  # noqa: E402
 from sadrl.experiments import source_commit  # noqa: E402
 from sadrl.io import atomic_write_json  # noqa: E402
-from sadrl.modules.hierarchy import hierarchical_policy, make_env  # noqa: E402
 from learner_sweep import test_banks  # noqa: E402  (scripts/, beside this file)
 
 
-@torch.no_grad()
 def top_speeds(spec: str, bank) -> tuple[torch.Tensor, torch.Tensor]:
     """``(top speed, termination code)`` of the greedy episode of ``spec`` in each scenario of ``bank``."""
-    policy, _ = load_policy(spec, bank)
-    S = bank.batch_size[0]
-    env, pilot = make_env(bank, batch_size=S, options=getattr(policy, "option_config", None),
-                          shield=getattr(policy, "shield_config", None))
-    env.base_env.fix_scenarios(torch.arange(S))
-    with set_exploration_type(ExplorationType.DETERMINISTIC):
-        td = env.rollout(int(bank.horizon.max()) + 1, hierarchical_policy(policy, pilot), break_when_any_done=False)
+    td = greedy_rollout(load_policy(spec, bank)[0], bank)
     done = td["next", "done"][..., 0]
-    first = done.long().cumsum(1) - done.long() == 0  # the steps of each row's first episode
+    first = first_episode(done)
     speed = torch.where(first, td["next", "state", "ego", "v"], 0.0).amax(1)
     code = td["next", "termination"].gather(1, done.float().argmax(1, keepdim=True))[:, 0]
     return speed, code

@@ -13,7 +13,7 @@ LAYERS = {
     "sadrl": 0, "sadrl.io": 0, "sadrl.errors": 0, "sadrl.video": 0,
     "sadrl.envs": 1,
     "sadrl.modules": 2,
-    "sadrl.scenarios": 3, "sadrl.evaluate": 3, "sadrl.watch": 3, "sadrl.gym_views": 3, "sadrl.plots": 3,
+    "sadrl.scenarios": 3, "sadrl.evaluate": 3, "sadrl.episode_stats": 3, "sadrl.watch": 3, "sadrl.gym_views": 3, "sadrl.plots": 3,
     "sadrl.trainers": 4, "sadrl.evaluation_report": 4,
     "sadrl.experiments": 5, "sadrl.bench": 5,
     "sadrl.cli": 6, "sadrl.__main__": 6,
