@@ -1,5 +1,6 @@
 """Scenario sets: build (atomic, deterministic, counted), load through the cache, real-road extraction."""
 
+import io
 import json
 import shutil
 
@@ -123,7 +124,70 @@ def test_an_interrupted_build_leaves_nothing_that_looks_whole(tmp_path, monkeypa
     monkeypatch.setattr(ds, "_write_scenarios", boom)
     with pytest.raises(KeyboardInterrupt):
         ds.build_synthetic_set(tmp_path / "broken", {"A": (1, 1)}, stream=None, workers=1)
-    assert list(tmp_path.iterdir()) == []
+    assert [p.name for p in tmp_path.iterdir()] == [".broken.partial"]  # hidden, without a manifest: to resume from
+    assert not (tmp_path / ".broken.partial" / "manifest.json").exists()
+
+
+def _files(folder):
+    """The set's files and their bytes, but the bank caches (they record the files' times)."""
+    return {str(f.relative_to(folder)): f.read_bytes() for f in sorted(folder.rglob("*"))
+            if f.is_file() and not f.name.startswith(".bank-")}
+
+
+def test_an_interrupted_build_continues_with_the_parts_it_finished(tmp_path, monkeypatch):
+    sizes = {"A": (1, 1)}  # two parts: train/A, test/A
+    whole = ds.build_synthetic_set(tmp_path / "whole", sizes, seed=5, stream=None, workers=1)
+    real_build = ds._build_part
+    built = []
+
+    def dies_at_the_test_split(part, report=None):
+        built.append(part.split)
+        if part.split == "test":
+            raise KeyboardInterrupt
+        return real_build(part, report)
+
+    monkeypatch.setattr(ds, "_build_part", dies_at_the_test_split)
+    with pytest.raises(KeyboardInterrupt):
+        ds.build_synthetic_set(tmp_path / "set", sizes, seed=5, stream=None, workers=1)
+    assert built == ["train", "test"]
+    assert not (tmp_path / "set").exists() and (tmp_path / ".set.partial").is_dir()
+    monkeypatch.setattr(ds, "_build_part", lambda part, report=None: built.append(part.split) or real_build(part, report))
+    built.clear()
+    said = io.StringIO()
+    resumed = ds.build_synthetic_set(tmp_path / "set", sizes, seed=5, stream=said, workers=1)
+    assert built == ["test"] and "continuing an interrupted build (1 of 2 parts done)" in said.getvalue()
+    assert resumed == whole and _files(tmp_path / "set") == _files(tmp_path / "whole")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["set", "whole"]  # no partial folder, no lock left
+    monkeypatch.setattr(cache, "read_commonroad", None)  # the banks come from the caches, not from the files
+    for split in ("train", "test"):
+        a, b = cache.load_set(tmp_path / "set", split), cache.load_set(tmp_path / "whole", split)
+        assert all(torch.equal(a.get(k), b.get(k)) for k in a.to_dict())
+
+
+def test_a_build_with_other_arguments_starts_afresh(tmp_path, monkeypatch):
+    real_build = ds._build_part
+
+    def dies_at_the_test_split(part, report=None):
+        if part.split == "test":
+            raise KeyboardInterrupt
+        return real_build(part, report)
+
+    monkeypatch.setattr(ds, "_build_part", dies_at_the_test_split)
+    with pytest.raises(KeyboardInterrupt):
+        ds.build_synthetic_set(tmp_path / "set", {"A": (1, 1)}, seed=5, stream=None, workers=1)
+    built = []
+    monkeypatch.setattr(ds, "_build_part", lambda part, report=None: built.append(part.split) or real_build(part, report))
+    ds.build_synthetic_set(tmp_path / "set", {"A": (1, 1)}, seed=6, stream=None, workers=1)  # another seed
+    assert built == ["train", "test"]
+
+
+def test_a_second_build_of_the_same_set_stops_while_one_runs(tmp_path):
+    from sadrl.scenarios.staging import Staging
+
+    with Staging(tmp_path / "set", overwrite=False, resume_key={"k": 1}):
+        with pytest.raises(FileExistsError, match="another build of it is running"):
+            Staging(tmp_path / "set", overwrite=False, resume_key={"k": 1})
+    assert (tmp_path / "set").is_dir() and not (tmp_path / ".set.partial.lock").exists()
 
 
 def test_an_existing_set_is_kept_unless_overwritten(built):

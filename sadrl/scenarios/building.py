@@ -11,7 +11,9 @@ Layout of a set folder::
 Sets built before scenarios were compressed hold ``A_00000.xml``; both forms read
 (:func:`~sadrl.scenarios.commonroad_files.commonroad_files`), and ``sadrl scenarios export``
 writes plain XML copies of a set. A build writes into a temporary folder beside the target and
-renames it at the end, so an interrupted build leaves no half set that looks whole. Which drafts
+renames it at the end, so an interrupted build leaves no half set that looks whole
+(:mod:`sadrl.scenarios.staging`); a synthetic build, interrupted, continues where it stopped when
+it is run again with the same arguments: each (split, type) part it finished is kept. Which drafts
 a synthetic set keeps is :mod:`sadrl.scenarios.selection`; loading a split is
 :func:`sadrl.scenarios.cache.load_set`.
 """
@@ -33,9 +35,10 @@ import torch
 
 from sadrl.envs.metrics import Termination
 from sadrl.errors import user_error_message
-from sadrl.io import STDERR, atomic_write_json, make_temp_dir, progress_bar
+from sadrl.io import STDERR, atomic_write_json, progress_bar
 from sadrl.scenarios.builders import make_bank
 from sadrl.scenarios.cache import write_cache
+from sadrl.scenarios.commonroad_files import commonroad_files
 from sadrl.scenarios.commonroad_limits import DEFAULT_LIMITS, ReadLimits
 from sadrl.scenarios.commonroad_read import read_commonroad
 from sadrl.scenarios.commonroad_types import CommonRoadError, CommonRoadScenario
@@ -44,6 +47,7 @@ from sadrl.scenarios.from_commonroad import (extract_ego_scenarios, scenario_fro
                                              time_step_of)
 from sadrl.scenarios.search import PLANS
 from sadrl.scenarios.selection import MIN_REACTION, select_easy, select_scenarios, selection_fingerprint
+from sadrl.scenarios.staging import Staging as _Staging
 from sadrl.scenarios.synthetic import TYPES, SyntheticConfig
 from sadrl.scenarios.to_commonroad import commonroad_from_scenario
 from sadrl.scenarios.types import Scenario
@@ -60,43 +64,6 @@ PAPER_SIZES = {kind: (1000, 200) for kind in TYPES}
 DEFAULT_SIZES = {**{kind: (30, 10) for kind in TYPES}, "naturalistic": (30, 10)}
 SPLITS = ("train", "test")
 _PROGRESS = None  # in a worker process: the queue its progress goes to
-
-
-def _empty_folder(path: Path) -> bool:
-    return path.is_dir() and next(path.iterdir(), None) is None
-
-
-class _Staging:
-    """A temporary folder beside ``target`` that becomes ``target`` on success (``target`` may be an empty folder)."""
-
-    def __init__(self, target: Path, overwrite: bool):
-        self.target = Path(target)
-        if self.target.exists() and not overwrite and not _empty_folder(self.target):
-            raise FileExistsError(f"{self.target}: exists (pass overwrite=True, or --overwrite, to replace it)")
-        self.target.parent.mkdir(parents=True, exist_ok=True)
-        self.path = make_temp_dir(self.target.parent, f".{self.target.name}.partial-")  # umask's mode, not 0700
-
-    def commit(self) -> Path:
-        old = None
-        if self.target.exists():
-            old = self.target.with_name(f".{self.target.name}.old-{os.getpid()}")
-            os.replace(self.target, old)
-        os.replace(self.path, self.target)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-        return self.target
-
-    def abort(self) -> None:
-        shutil.rmtree(self.path, ignore_errors=True)
-
-    def __enter__(self) -> Path:
-        return self.path
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is None:
-            self.commit()
-        else:
-            self.abort()
 
 
 def _write_scenarios(folder: Path, prefix: str, scenarios: list[Scenario]) -> list[CommonRoadScenario]:
@@ -158,6 +125,15 @@ def _build_part(part: _Part, report=None) -> tuple[dict, bytes]:
     return {"count": len(scenarios), **stats}, back
 
 
+def _part_name(part: _Part) -> str:
+    return f"{part.split}-{part.kind}"
+
+
+def _read_back(part: _Part) -> bytes:
+    """What :func:`_build_part` returns for the bank cache, from a finished part's files."""
+    return pickle.dumps([scenario_from_commonroad(read_commonroad(f)) for f in commonroad_files(Path(part.folder))])
+
+
 def _start_worker(queue) -> None:
     global _PROGRESS
     torch.set_num_threads(1)  # one process per core
@@ -176,8 +152,9 @@ def _result(future, part: _Part) -> tuple[dict, bytes]:
         raise RuntimeError(f"building {part.split}/{part.kind} failed in a worker: {type(e).__name__}: {e}") from e
 
 
-def _run_parts(parts: list[_Part], workers: int, stream) -> list[tuple[dict, bytes]]:
-    """Build the parts, in ``workers`` worker processes when above 1, with one progress bar.
+def _run_parts(parts: list[_Part], workers: int, stream, on_done=None) -> list[tuple[dict, bytes]]:
+    """Build the parts, in ``workers`` worker processes when above 1, with one progress bar;
+    ``on_done(part, result)`` hears each part as it ends.
 
     Workers are fresh interpreters (``spawn``), as a build run from a thread-using program
     (torch's) must not fork it. A part that fails stops the build: parts not started are
@@ -191,8 +168,13 @@ def _run_parts(parts: list[_Part], workers: int, stream) -> list[tuple[dict, byt
                 bar.update(k - done[i])
                 done[i] = k
 
+        on_done = on_done or (lambda part, result: None)
         if workers <= 1:
-            return [_build_part(p, lambda k, i=i: report(i, k)) for i, p in enumerate(parts)]
+            results = []
+            for i, p in enumerate(parts):
+                results.append(_build_part(p, lambda k, i=i: report(i, k)))
+                on_done(p, results[-1])
+            return results
         ctx = multiprocessing.get_context("spawn")
         queue = ctx.Queue()
 
@@ -214,7 +196,9 @@ def _run_parts(parts: list[_Part], workers: int, stream) -> list[tuple[dict, byt
                     finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
                     drain()
                     for future in finished:
-                        results[futures[future]] = _result(future, parts[futures[future]])
+                        i = futures[future]
+                        results[i] = _result(future, parts[i])
+                        on_done(parts[i], results[i])
             except BaseException:
                 pool.shutdown(cancel_futures=True)  # waits for the running parts only
                 raise
@@ -256,6 +240,12 @@ def build_synthetic_set(out: str | os.PathLike, sizes: dict[str, tuple[int, int]
         cache: also write each split's bank cache (:func:`~sadrl.scenarios.cache.load_set` with
             ``dt=0.1``), so that the first load takes milliseconds.
 
+    The build is resumable: it writes into ``.NAME.partial`` beside ``out``, and a build with the
+    same arguments after an interruption keeps the parts (one per split and type) that were
+    finished and builds the others (saying so on ``stream``); the set is the one an
+    uninterrupted build writes. A second build of ``out`` while one runs stops with
+    ``FileExistsError``.
+
     Returns:
         The manifest (also written as ``manifest.json``).
     """
@@ -266,13 +256,16 @@ def build_synthetic_set(out: str | os.PathLike, sizes: dict[str, tuple[int, int]
     unknown = set(sizes) - set(KINDS)
     if unknown:
         raise ValueError(f"build_synthetic_set: unknown scenario type(s) {sorted(unknown)}, expected {KINDS}")
-    with _Staging(Path(out), overwrite) as stage:
-        ranges = {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(config).items()}
-        manifest = {"kind": "synthetic", "seed": seed, "exclude_easy": exclude_easy or easy_share > 0,
-                    "easy_share": easy_share, "min_reaction_s": MIN_REACTION, "selection": selection_fingerprint(),
-                    "solvability": f"{len(PLANS)} option sequences through the pilot and the shield "
-                                   "(sadrl.scenarios.search.PLANS)",
-                    "config": ranges, "splits": {split: {} for split in SPLITS}}
+    ranges = {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(config).items()}
+    manifest = {"kind": "synthetic", "seed": seed, "exclude_easy": exclude_easy or easy_share > 0,
+                "easy_share": easy_share, "min_reaction_s": MIN_REACTION, "selection": selection_fingerprint(),
+                "solvability": f"{len(PLANS)} option sequences through the pilot and the shield "
+                               "(sadrl.scenarios.search.PLANS)",
+                "config": ranges, "splits": {split: {} for split in SPLITS}}
+    # What the build is: an interrupted build with the same key continues where it stopped.
+    key = {**{k: v for k, v in manifest.items() if k != "splits"}, "sizes": sizes, "cache": cache}
+    staging = _Staging(Path(out), overwrite, resume_key=key)
+    with staging as stage:
         parts = []
         for s_i, split in enumerate(SPLITS):
             for k_i, kind in enumerate(KINDS):
@@ -283,8 +276,17 @@ def build_synthetic_set(out: str | os.PathLike, sizes: dict[str, tuple[int, int]
                 base = seed * 1_000_003 + 97 * k_i + s_i
                 parts.append(_Part(str(stage / split / kind), split, kind, n - n_easy, n_easy, base, base + 50_000,
                                    config, exclude_easy or easy_share > 0, cache))
-        workers = min(_default_workers() if workers is None else workers, len(parts))
-        results = _run_parts(parts, workers, stream)
+        done = staging.done_parts()
+        todo = [p for p in parts if _part_name(p) not in done]
+        if done and stream is not None:
+            stream.write(f"sadrl: {out}: continuing an interrupted build ({len(parts) - len(todo)} of {len(parts)} "
+                         "parts done)\n")
+        for part in todo:  # what an interrupted part left
+            shutil.rmtree(part.folder, ignore_errors=True)
+        workers = max(1, min(_default_workers() if workers is None else workers, len(todo)))
+        built = _run_parts(todo, workers, stream, lambda part, result: staging.mark_done(_part_name(part), result[0]))
+        built = dict(zip(map(_part_name, todo), built))
+        results = [built.get(_part_name(p)) or (done[_part_name(p)], _read_back(p) if cache else b"") for p in parts]
         for part, (entry, _) in zip(parts, results):
             manifest["splits"][part.split][part.kind] = entry
         if cache:

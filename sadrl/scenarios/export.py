@@ -13,7 +13,8 @@ from pathlib import Path
 from typing import Literal
 
 from sadrl.io import atomic_write_bytes
-from sadrl.scenarios.building import SPLITS, _Staging
+from sadrl.scenarios.building import SPLITS
+from sadrl.scenarios.staging import Staging as _Staging
 from sadrl.scenarios.commonroad_files import commonroad_files, plain_name, read_xml_bytes
 from sadrl.scenarios.commonroad_limits import DEFAULT_LIMITS, ReadLimits
 
