@@ -379,9 +379,31 @@ TABLES = {"learner": lambda: learner_table(drop=("real",), note=BEFORE_RETIMING)
           "bench-build": build_table, "bench-bare-loop": bare_loop_table}
 
 
+def set_size_table() -> str:
+    """``scripts/bench_set_size.py``'s rows: loading a split, building the env on it and a step, by the set's size."""
+    files = sorted((ROOT / "results" / "bench").glob("set-size-cpu*.json"))
+    if not files:
+        return "_No results yet: run `python scripts/bench_set_size.py`._"
+    lines = ["| file | code | set | scenarios | vehicles x steps (padded) | load | env build | step at B = 256 |",
+             "|---|---|---|---:|---:|---:|---:|---:|"]
+    commands = []
+    for f in files:
+        data = json.loads(f.read_text())
+        for r in data["rows"]:
+            lines.append(f"| `{f.name}` | {(data['commit'] or '?')[:7]} | {r['set']}/{r['split']} | {r['scenarios']:,} | "
+                         f"{r['vehicles']} x {r['steps']} | {r['load_s']:.1f} s | {r['env_build_s']:.1f} s | "
+                         f"{r['step_ms']:.1f} ms |")
+        commands.append(f"`{data['machine']['command']}` (load {data['load_before']:.2f} before, "
+                        f"{data['load_after']:.2f} after)")
+    m = data["machine"]
+    lines += ["", f"Measured on {m['cpu']}, {m['cores']} cores, {m['threads']} thread, torch {m['torch']}; "
+              + "; ".join(commands) + ". Each set in a fresh process, eager (no compilation)."]
+    return "\n".join(lines)
+
+
 #: Tables of docs/PERFORMANCE.md.
 PERFORMANCE_TABLES = {"profile-stack": profile_stack_table, "profile-a2c": profile_a2c_table,
-                      "profile-build": build_phases_table}
+                      "profile-build": build_phases_table, "set-size": set_size_table}
 
 
 def regenerate(path: Path, tables: dict) -> None:

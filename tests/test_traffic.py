@@ -122,3 +122,43 @@ def test_envs_on_one_bank_index_its_vehicles_once_and_a_changed_bank_again(monke
     assert len(built) == 2 and third._traffic is not first._traffic
     moved = third._traffic.vehicles.x.view(3, 31, -1)[0, :, 0]
     assert torch.allclose(moved, first._traffic.vehicles.x.view(3, 31, -1)[0, :, 0] + 1.0)
+
+
+def _lane_orders_by_sorting(s, valid, lane, num_lanes):
+    """The per-lane orders by the definition: a stable sort along ``s`` of each lane's vehicles, cut
+    to the most any lane holds."""
+    per_lane = [torch.where(valid & (lane == j), s, torch.inf).sort(dim=-1, stable=True) for j in range(num_lanes)]
+    keys = torch.stack([p[0] for p in per_lane], dim=2)
+    ids = torch.stack([p[1] for p in per_lane], dim=2)
+    M = max(1, int(torch.isfinite(keys).sum(-1).max()))
+    return keys[..., :M], ids[..., :M]
+
+
+def test_the_lane_orders_are_each_lanes_stable_sort_along_the_road(monkeypatch):
+    import sadrl.envs.traffic as traffic
+
+    monkeypatch.setattr(traffic, "_CHUNK", 3)  # several chunks, the last one short
+    gen = torch.Generator().manual_seed(4)
+    S, T, N, L = 7, 5, 9, 3
+    s = torch.randint(0, 6, (S, T, N), generator=gen).float()  # many ties
+    s[0, 0, 2] = torch.inf  # a present vehicle off the lanes' length
+    valid = torch.rand(S, T, N, generator=gen) < 0.8
+    lane = torch.randint(-1, L, (S, T, N), generator=gen)  # -1: off every lane
+    order = torch.where(valid, s, torch.inf).sort(dim=-1, stable=True)[1]
+    got_s, got_ids = traffic._lane_orders(s, valid, lane, order, L)
+    want_s, want_ids = _lane_orders_by_sorting(s, valid, lane, L)
+    assert torch.equal(got_s, want_s) and torch.equal(got_ids, want_ids)
+
+
+def test_the_window_counts_the_most_vehicles_within_reach_ahead():
+    import sadrl.envs.traffic as traffic
+
+    gen = torch.Generator().manual_seed(5)
+    for _ in range(20):
+        s = (torch.rand(6, 12, generator=gen) * 40).round()  # ties, some within reach exactly
+        s = torch.where(torch.rand(6, 12, generator=gen) < 0.2, torch.inf, s).sort(-1)[0]
+        reach = 6.0
+        # by the definition: from each present vehicle, those at most reach metres ahead, itself included
+        want = max([1] + [int(((s[r] >= s[r, i]) & (s[r] <= s[r, i] + reach)).sum()) - int((s[r, :i] == s[r, i]).sum())
+                          for r in range(6) for i in range(12) if torch.isfinite(s[r, i])])
+        assert traffic._window(s, reach) == want

@@ -92,20 +92,74 @@ def build_traffic_index(
     # along the reference line that distance may stretch by the curvature (margin 25 %, +1 m).
     veh_radius = 0.5 * float(torch.hypot(length, width).masked_fill(~valid.any(-1), 0).max()) if N else 0.0
     reach = 1.25 * (ego_radius + veh_radius) + 1.0
-    ahead = torch.searchsorted(s_sorted.contiguous(), (s_sorted + reach).contiguous(), right=True)
-    count = (ahead - torch.arange(N, device=x.device)).masked_fill(~torch.isfinite(s_sorted), 0)
-    window = max(1, int(count.max())) if N else 1
-    per_lane = [_sorted(s_t, valid_t & (lane_t == j)) for j in range(num_lanes)]
-    lane_s = torch.stack([p[0] for p in per_lane], dim=2)  # (S, T, L, N)
-    lane_order = torch.stack([p[1] for p in per_lane], dim=2)
-    M = max(1, int(torch.isfinite(lane_s).sum(-1).max()))
+    window = _window(s_sorted, reach)
+    lane_s, lane_order = _lane_orders(s_t, valid_t, lane_t, order, num_lanes)
+    M = lane_s.shape[-1]
     return TrafficIndex(
         vehicles=vehicles, s_sorted=s_sorted.reshape(S * T, N).float().contiguous(),
         order=order.reshape(S * T, N).contiguous(),
-        lane_s=lane_s[..., :M].reshape(S * T * num_lanes, M).float().contiguous(),
-        lane_order=lane_order[..., :M].reshape(S * T * num_lanes, M).contiguous(),
+        lane_s=lane_s.reshape(S * T * num_lanes, M), lane_order=lane_order.reshape(S * T * num_lanes, M),
         window=window, reach=reach, N=N, T=T, L=num_lanes,
     )
+
+
+def _window(s_sorted: Tensor, reach: float) -> int:
+    """``K``: the most vehicles from any present vehicle (itself included) to ``reach`` metres ahead of it,
+    in rows of ``s`` sorted along the road (``inf`` where none): one more than the farthest place ``k``
+    ahead of a present vehicle that lies within reach of it (within reach at ``k`` places, within reach
+    at every nearer place too, the rows being sorted)."""
+    limit = s_sorted + reach
+    present = torch.isfinite(s_sorted)
+
+    def within(k: int) -> bool:  # some present vehicle has the one k places ahead within reach
+        return bool((present[..., :-k] & (s_sorted[..., k:] <= limit[..., :-k])).any())
+
+    low, high = 0, s_sorted.shape[-1]  # within(low) holds (0: trivially), within(high) does not
+    while high - low > 1:  # within(k) holds for every k below the farthest: bisect
+        mid = (low + high) // 2
+        low, high = (mid, high) if within(mid) else (low, mid)
+    return low + 1
+
+
+#: Scenarios whose per-lane orders are made together: bounds the temporaries of a large bank.
+_CHUNK = 64
+
+
+def _lane_orders(s: Tensor, valid: Tensor, lane: Tensor, order: Tensor, num_lanes: int) -> tuple[Tensor, Tensor]:
+    """``(S, T, L, M)`` float32 and long: what ``_sorted(s, valid & (lane == j))`` gives for each lane
+    ``j``, cut to ``M`` places, the most vehicles any lane holds at any step.
+
+    Read from the overall order (``order``, the stable sort of all present vehicles along ``s``)
+    instead of sorting once per lane: the vehicles of lane ``j`` in the overall order are in the
+    lane's own stable order, and the places after them hold, as a stable sort of ``inf`` keys
+    does, every other vehicle in index order. Inputs ``(S, T, N)``; made ``_CHUNK`` scenarios at a time.
+    """
+    S, T, N = s.shape
+    dev, L = s.device, num_lanes
+    lanes = torch.arange(L, device=dev)[:, None]
+
+    def mine(sl: slice) -> Tensor:  # (n, T, L, N): each lane's vehicles, in index order
+        return (valid[sl] & torch.isfinite(s[sl]))[:, :, None, :] & (lane[sl][:, :, None, :] == lanes)
+
+    M = max([1] + [int(mine(slice(a, a + _CHUNK)).sum(-1).max()) for a in range(0, S, _CHUNK)]) if T else 1
+    lane_s = torch.empty((S, T, L, M), dtype=torch.float32, device=dev)
+    lane_order = torch.empty((S, T, L, M), dtype=torch.long, device=dev)
+    index = torch.arange(N, device=dev)
+    for a in range(0, S, _CHUNK):
+        sl = slice(a, min(S, a + _CHUNK))
+        o = order[sl][:, :, None, :].expand(-1, -1, L, -1)
+        in_lane = mine(sl)
+        at_place = in_lane.gather(-1, o)  # each lane's vehicles, in the overall order
+        count = at_place.sum(-1, keepdim=True)
+        rank = torch.where(at_place, at_place.cumsum(-1) - 1, N)  # N: a place past the end, dropped
+        others = torch.where(in_lane, N, count + (~in_lane).cumsum(-1) - 1)
+        shape = (*o.shape[:-1], N + 1)
+        ids = torch.zeros(shape, dtype=torch.long, device=dev)
+        ids.scatter_(-1, rank, o).scatter_(-1, others, index.expand_as(o))
+        keys = torch.full(shape, torch.inf, dtype=torch.float32, device=dev)
+        keys.scatter_(-1, rank, s[sl].gather(-1, order[sl]).float()[:, :, None, :].expand(-1, -1, L, -1))
+        lane_s[sl], lane_order[sl] = keys[..., :M], ids[..., :M]
+    return lane_s, lane_order
 
 
 def cached_traffic_index(*tensors: Tensor, num_lanes: int, ego_radius: float) -> TrafficIndex:
