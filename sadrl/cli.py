@@ -98,8 +98,12 @@ def _build(args: argparse.Namespace) -> int:
         sizes = {k: (args.train if args.train is not None else paper[k][0],
                      args.test if args.test is not None else paper[k][1]) for k in kinds[args.name]}
         out = Path(args.out or args.name)
-        manifest = ds.build_synthetic_set(out, sizes, seed=args.seed, overwrite=args.overwrite,
-                                          easy_share=args.easy_share, workers=args.workers)
+        try:
+            manifest = ds.build_synthetic_set(out, sizes, seed=args.seed, overwrite=args.overwrite,
+                                              easy_share=args.easy_share, workers=args.workers)
+        except KeyboardInterrupt:
+            print(f"sadrl: {out}: build interrupted; the same command continues it", file=sys.stderr)
+            raise
     for split, per_kind in manifest["splits"].items():
         for kind, stats in per_kind.items():
             extra = ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in stats.items()

@@ -81,6 +81,10 @@ def debug_requested() -> bool:
     return os.environ.get(DEBUG_VARIABLE, "").strip().lower() in ("1", "true", "yes", "on")
 
 
+#: The exit status after Ctrl-C (128 + SIGINT).
+INTERRUPTED = 130
+
+
 def report(error: BaseException, prog: str = "sadrl", stream=None) -> int:
     """Write ``PROG: MESSAGE`` (one line) to ``stream`` (default: the current stderr); the exit status."""
     print(f"{prog}: {user_error_message(error)}", file=stream if stream is not None else sys.stderr, flush=True)
@@ -95,10 +99,17 @@ def run_main(fn: Callable[..., Any], *args: Any, prog: str = "sadrl", debug: boo
     """Call ``fn(*args, **kwargs)`` and return its exit status (None counts as 0).
 
     A user error is reported as one line (:func:`report`) and its status returned, unless
-    ``debug`` or ``SADRL_DEBUG`` asks for the traceback; other exceptions propagate.
+    ``debug`` or ``SADRL_DEBUG`` asks for the traceback; other exceptions propagate. Ctrl-C
+    (``KeyboardInterrupt``) ends it with the line ``PROG: interrupted`` and status 130, as a shell
+    reports SIGINT (the traceback only with the debug switch).
     """
     try:
         status = fn(*args, **kwargs)
+    except KeyboardInterrupt:
+        if debug or debug_requested():
+            raise
+        print(f"{prog}: interrupted", file=sys.stderr, flush=True)
+        return INTERRUPTED
     except Exception as e:
         if not _reported(e, debug):
             raise

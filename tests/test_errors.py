@@ -71,3 +71,26 @@ def test_the_decorator_returns_or_exits(capsys):
         train(-1)
     assert stop.value.code == 1
     assert capsys.readouterr().err == "trainer: config: value must be positive, got -1\n"
+
+
+def _interrupted():
+    raise KeyboardInterrupt
+
+
+def test_ctrl_c_is_one_line_and_status_130(capsys, monkeypatch):
+    monkeypatch.delenv("SADRL_DEBUG", raising=False)
+    assert run_main(_interrupted) == 130
+    assert capsys.readouterr().err == "sadrl: interrupted\n"
+    with pytest.raises(KeyboardInterrupt):
+        run_main(_interrupted, debug=True)
+
+
+def test_an_interrupted_build_says_the_same_command_continues_it(tmp_path, capsys, monkeypatch):
+    import sadrl.scenarios.building as ds
+    from sadrl.cli import main
+
+    monkeypatch.delenv("SADRL_DEBUG", raising=False)
+    monkeypatch.setattr(ds, "build_synthetic_set", lambda *a, **k: _interrupted())
+    assert main(["scenarios", "build", "A", "--train", "1", "--test", "0", "--out", str(tmp_path / "set")]) == 130
+    assert capsys.readouterr().err.splitlines() == [
+        f"sadrl: {tmp_path / 'set'}: build interrupted; the same command continues it", "sadrl: interrupted"]
