@@ -118,13 +118,19 @@ def run_main(fn: Callable[..., Any], *args: Any, prog: str = "sadrl", debug: boo
 
 
 def exits_on_user_error(prog: str, debug: bool = False) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
-    """Decorator: the function's result as usual; on a user error, one line and ``SystemExit``."""
+    """Decorator: the function's result as usual; on a user error, one line and ``SystemExit``; on
+    Ctrl-C, ``PROG: interrupted`` and ``SystemExit(130)`` (both with the traceback under the debug switch)."""
 
     def decorate(fn: Callable[..., Any]) -> Callable[..., Any]:
         @functools.wraps(fn)
         def wrapper(*args: Any, **kwargs: Any) -> Any:
             try:
                 return fn(*args, **kwargs)
+            except KeyboardInterrupt:
+                if debug or debug_requested():
+                    raise
+                print(f"{prog}: interrupted", file=sys.stderr, flush=True)
+                raise SystemExit(INTERRUPTED) from None
             except Exception as e:
                 if not _reported(e, debug):
                     raise

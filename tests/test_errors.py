@@ -94,3 +94,10 @@ def test_an_interrupted_build_says_the_same_command_continues_it(tmp_path, capsy
     assert main(["scenarios", "build", "A", "--train", "1", "--test", "0", "--out", str(tmp_path / "set")]) == 130
     assert capsys.readouterr().err.splitlines() == [
         f"sadrl: {tmp_path / 'set'}: build interrupted; the same command continues it", "sadrl: interrupted"]
+
+
+def test_the_decorator_ends_ctrl_c_with_one_line(capsys, monkeypatch):
+    monkeypatch.delenv("SADRL_DEBUG", raising=False)
+    with pytest.raises(SystemExit) as stop:
+        exits_on_user_error("sadrl.trainers.a2c")(_interrupted)()
+    assert stop.value.code == 130 and capsys.readouterr().err == "sadrl.trainers.a2c: interrupted\n"
