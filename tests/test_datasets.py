@@ -164,21 +164,22 @@ def test_an_interrupted_build_continues_with_the_parts_it_finished(tmp_path, mon
         assert all(torch.equal(a.get(k), b.get(k)) for k in a.to_dict())
 
 
-def test_a_build_with_other_arguments_starts_afresh(tmp_path, monkeypatch):
-    real_build = ds._build_part
+def test_a_build_with_other_arguments_starts_afresh(tmp_path):
+    from sadrl.scenarios.staging import Staging
 
-    def dies_at_the_test_split(part, report=None):
-        if part.split == "test":
-            raise KeyboardInterrupt
-        return real_build(part, report)
-
-    monkeypatch.setattr(ds, "_build_part", dies_at_the_test_split)
     with pytest.raises(KeyboardInterrupt):
-        ds.build_synthetic_set(tmp_path / "set", {"A": (1, 1)}, seed=5, stream=None, workers=1)
-    built = []
-    monkeypatch.setattr(ds, "_build_part", lambda part, report=None: built.append(part.split) or real_build(part, report))
-    ds.build_synthetic_set(tmp_path / "set", {"A": (1, 1)}, seed=6, stream=None, workers=1)  # another seed
-    assert built == ["train", "test"]
+        with Staging(tmp_path / "set", overwrite=False, resume_key={"seed": 5}) as stage:
+            (stage / "train").mkdir()
+            raise KeyboardInterrupt
+    staging = Staging(tmp_path / "set", overwrite=False, resume_key={"seed": 5})
+    staging.mark_done("train-A", {"count": 1})
+    staging.abort()  # interrupted again, with a part done
+    same = Staging(tmp_path / "set", overwrite=False, resume_key={"seed": 5})
+    assert same.resumed and same.done_parts() == {"train-A": {"count": 1}} and (same.path / "train").is_dir()
+    same.abort()
+    other = Staging(tmp_path / "set", overwrite=False, resume_key={"seed": 6})
+    assert not other.resumed and other.done_parts() == {} and not (other.path / "train").exists()
+    other.abort()
 
 
 def test_a_second_build_of_the_same_set_stops_while_one_runs(tmp_path):
