@@ -15,7 +15,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from sadrl.envs.bank import ScenarioBank
 from sadrl.modules.hierarchy import hierarchical_policy, make_env
 
-__all__ = ["first_episode", "greedy_rollout", "lane_change_events"]
+__all__ = ["first_ending", "first_episode", "greedy_rollout", "lane_change_events"]
 
 
 @torch.no_grad()
@@ -39,6 +39,16 @@ def first_episode(done: Tensor) -> Tensor:
     """
     d = done.long()
     return d.cumsum(1) - d == 0
+
+
+def first_ending(done: Tensor, termination: Tensor) -> Tensor:
+    """``(B,)`` long: how each row's first episode ended (its termination code at its first done
+    step; ``RUNNING``, 0, where none ended: the code is 0 at every step that is not done).
+
+    Args:
+        done, termination: ``(B, T)`` ``("next", "done")`` and ``("next", "termination")`` of a rollout.
+    """
+    return termination.gather(1, done.float().argmax(1, keepdim=True))[:, 0]
 
 
 def lane_change_events(direction: Tensor, start_direction: Tensor, steps: Tensor) -> tuple[Tensor, Tensor, Tensor]:

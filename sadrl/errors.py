@@ -91,6 +91,15 @@ def report(error: BaseException, prog: str = "sadrl", stream=None) -> int:
     return getattr(error, "exit_status", 1)
 
 
+def _interrupted(prog: str, debug: bool) -> int:
+    """Within an ``except KeyboardInterrupt``: re-raise under the debug switch, else ``PROG: interrupted``
+    on stderr; the exit status."""
+    if debug or debug_requested():
+        raise
+    print(f"{prog}: interrupted", file=sys.stderr, flush=True)
+    return INTERRUPTED
+
+
 def _reported(error: BaseException, debug: bool) -> bool:
     return is_user_error(error) and not (debug or debug_requested())
 
@@ -106,10 +115,7 @@ def run_main(fn: Callable[..., Any], *args: Any, prog: str = "sadrl", debug: boo
     try:
         status = fn(*args, **kwargs)
     except KeyboardInterrupt:
-        if debug or debug_requested():
-            raise
-        print(f"{prog}: interrupted", file=sys.stderr, flush=True)
-        return INTERRUPTED
+        return _interrupted(prog, debug)
     except Exception as e:
         if not _reported(e, debug):
             raise
@@ -127,10 +133,7 @@ def exits_on_user_error(prog: str, debug: bool = False) -> Callable[[Callable[..
             try:
                 return fn(*args, **kwargs)
             except KeyboardInterrupt:
-                if debug or debug_requested():
-                    raise
-                print(f"{prog}: interrupted", file=sys.stderr, flush=True)
-                raise SystemExit(INTERRUPTED) from None
+                raise SystemExit(_interrupted(prog, debug)) from None
             except Exception as e:
                 if not _reported(e, debug):
                     raise

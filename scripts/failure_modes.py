@@ -23,7 +23,7 @@ import torch  # noqa: E402
 
 from sadrl.bench import machine_info  # noqa: E402
 from sadrl.envs.metrics import REASONS, Termination  # noqa: E402
-from sadrl.episode_stats import first_episode, greedy_rollout, lane_change_events  # noqa: E402
+from sadrl.episode_stats import first_ending, first_episode, greedy_rollout, lane_change_events  # noqa: E402
 from sadrl.evaluation_report import load_policy  # noqa: E402
 from sadrl.experiments import source_commit  # noqa: E402
 from sadrl.io import atomic_write_json  # noqa: E402
@@ -40,9 +40,7 @@ def episodes(spec: str, bank) -> dict[str, torch.Tensor]:
     steps = first_episode(done)
     started, aborted, changing = lane_change_events(td["next", "pilot", "direction"], td["pilot", "direction"][:, 0],
                                                     steps)
-    code = td["next", "termination"].gather(1, done.float().argmax(1, keepdim=True))[:, 0]
-    code = torch.where(done.any(1), code, 0)
-    return {"code": code, "started": started, "aborted": aborted, "changing": changing}
+    return {"code": first_ending(done, td["next", "termination"]), "started": started, "aborted": aborted, "changing": changing}
 
 
 def summarise(ep: dict[str, torch.Tensor]) -> dict:

@@ -22,7 +22,7 @@ import torch  # noqa: E402
 
 from sadrl.bench import machine_info  # noqa: E402
 from sadrl.envs.metrics import Termination  # noqa: E402
-from sadrl.episode_stats import first_episode, greedy_rollout  # noqa: E402
+from sadrl.episode_stats import first_ending, first_episode, greedy_rollout  # noqa: E402
 from sadrl.evaluation_report import load_policy  # noqa: E402
 from sadrl.experiments import source_commit  # noqa: E402
 from sadrl.io import atomic_write_json  # noqa: E402
@@ -35,8 +35,7 @@ def top_speeds(spec: str, bank) -> tuple[torch.Tensor, torch.Tensor]:
     done = td["next", "done"][..., 0]
     first = first_episode(done)
     speed = torch.where(first, td["next", "state", "ego", "v"], 0.0).amax(1)
-    code = td["next", "termination"].gather(1, done.float().argmax(1, keepdim=True))[:, 0]
-    return speed, code
+    return speed, first_ending(done, td["next", "termination"])
 
 
 def main() -> int:

@@ -1,11 +1,17 @@
 import torch
 
-from sadrl.episode_stats import first_episode, lane_change_events
+from sadrl.episode_stats import first_ending, first_episode, lane_change_events
 
 
 def test_first_episode_ends_at_the_first_done():
     done = torch.tensor([[False, True, False, True], [False, False, False, False], [True, False, False, False]])
     assert first_episode(done).tolist() == [[True, True, False, False], [True] * 4, [True, False, False, False]]
+
+
+def test_first_ending_is_the_code_at_the_first_done_step():
+    done = torch.tensor([[False, True, False, True], [False, False, False, False], [True, False, True, False]])
+    code = torch.tensor([[0, 2, 0, 3], [0, 0, 0, 0], [1, 0, 4, 0]])
+    assert first_ending(done, code).tolist() == [2, 0, 1]
 
 
 def test_lane_change_events_by_hand():
