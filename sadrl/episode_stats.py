@@ -13,6 +13,7 @@ from torch import Tensor
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from sadrl.envs.bank import ScenarioBank
+from sadrl.evaluate import observing
 from sadrl.modules.hierarchy import hierarchical_policy, make_env
 
 __all__ = ["first_ending", "first_episode", "greedy_rollout", "lane_change_events"]
@@ -24,7 +25,8 @@ def greedy_rollout(policy: TensorDictModuleBase, bank: ScenarioBank) -> TensorDi
     row each, for the bank's longest horizon (rows go on into a next episode after theirs ends;
     :func:`first_episode` picks each row's own). A checkpoint's policy runs with its own options and shield."""
     S = bank.batch_size[0]
-    env, pilot = make_env(bank, batch_size=S, options=getattr(policy, "option_config", None),
+    env, pilot = make_env(bank, batch_size=S, config=observing(None, [policy]),
+                          options=getattr(policy, "option_config", None),
                           shield=getattr(policy, "shield_config", None))
     env.base_env.fix_scenarios(torch.arange(S))
     with set_exploration_type(ExplorationType.DETERMINISTIC):

@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -24,7 +25,7 @@ from sadrl.modules.hierarchy import PolicyMux, hierarchical_policy, make_env, po
 from sadrl.modules.options import OptionConfig
 from sadrl.modules.shield import ShieldConfig
 
-__all__ = ["EvalResult", "evaluate", "evaluate_policies"]
+__all__ = ["observing", "EvalResult", "evaluate", "evaluate_policies"]
 
 
 @dataclass
@@ -120,6 +121,7 @@ def evaluate(
     """
     options = options or getattr(policy, "option_config", None)  # a checkpoint's own (see load_policy)
     shield = shield or getattr(policy, "shield_config", None)
+    config = observing(config, [policy])
     S = bank.batch_size[0]
     B = max(1, min(S, batch_size))
     if hierarchical:
@@ -130,6 +132,15 @@ def evaluate(
     scenarios = torch.arange(S, device=env.device)
     return _run_rows(env, run, bank, scenarios, hierarchical=hierarchical, config=config,
                      deterministic=deterministic, progress=progress)
+
+
+def observing(config: HighwayConfig | None, policies: list) -> HighwayConfig | None:
+    """``config`` with the observation the ``policies`` read: ``neighbor_motion`` on where one of
+    them has a true ``neighbor_motion`` attribute (a checkpoint trained with it, see
+    :func:`sadrl.evaluation_report.load_policy`); the others read only their own entries."""
+    if not any(getattr(p, "neighbor_motion", False) for p in policies) or (config and config.neighbor_motion):
+        return config
+    return dataclasses.replace(config or HighwayConfig(), neighbor_motion=True)
 
 
 @torch.no_grad()
@@ -167,6 +178,7 @@ def evaluate_policies(
     """
     S, P = bank.batch_size[0], len(policies)
     B = max(1, min(S * P, batch_size))
+    config = observing(config, policies)
     env, pilot = make_env(bank, batch_size=B, config=config, device=device, options=options, shield=shield)
     dev = env.device
     periods = torch.tensor([policy_period(p, pilot) for p in policies], device=dev)

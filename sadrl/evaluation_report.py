@@ -73,13 +73,17 @@ def checkpoint_policy(path: str, bank: ScenarioBank) -> tuple[TensorDictModuleBa
     config = yaml.safe_load(state["config"])
     network = config["network"]
     safety = bool(network.get("safety_features", False))
+    motion = bool((config.get("env") or {}).get("neighbor_motion", False))
+    observed = HighwayConfig(neighbor_motion=motion)  # the observation it was trained on
     if not config.get("hierarchy", True):
         from sadrl.envs.highway import HighwayEnv
 
-        actor = make_continuous_actor(HighwayEnv(bank, batch_size=1), tuple(network["hidden"]), safety_features=safety)
+        actor = make_continuous_actor(HighwayEnv(bank, batch_size=1, config=observed), tuple(network["hidden"]),
+                                      safety_features=safety)
         actor.load_state_dict(state["actor"])
+        actor.neighbor_motion = motion
         return actor, False
-    env, _ = make_env(bank, batch_size=1)
+    env, _ = make_env(bank, batch_size=1, config=observed)
     if "qnet" in state:  # DQN, QR-DQN: greedy over the allowed options
         quantiles = int(network.get("quantiles", 1)) if state.get("algo") == "qrdqn" else 1
         policy = make_q_network(env, tuple(network["hidden"]), num_outputs_per_option=quantiles,
@@ -92,6 +96,7 @@ def checkpoint_policy(path: str, bank: ScenarioBank) -> tuple[TensorDictModuleBa
     # with the options and the shield it was trained with.
     policy.decision_period = float(config.get("options", {}).get("decision_period", 0.0))
     policy.option_config, policy.shield_config = trained_settings(config)
+    policy.neighbor_motion = motion
     return policy, True
 
 

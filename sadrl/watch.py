@@ -47,9 +47,10 @@ def record_episodes(policy: TensorDictModuleBase, bank: ScenarioBank, scenarios:
     Returns:
         The frames of each episode (its first state to its last, inclusive) and how each ended.
     """
+    from sadrl.evaluate import observing
     from sadrl.modules.hierarchy import hierarchical_policy, make_env
 
-    config = config or HighwayConfig()
+    config = observing(config or HighwayConfig(), [policy])
     B = len(scenarios)
     env, pilot = make_env(bank, batch_size=B, config=config, device=device, options=options, shield=shield)
     run = hierarchical_policy(policy, pilot)

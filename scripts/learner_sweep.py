@@ -126,6 +126,10 @@ SETTINGS = {
     "flat, warm start, learning rate 0.0001, shield stops within sight": [
         "options.decision_period=0.1", "pretrain.teacher=rule-based", "optim.lr=0.0001",
         "shield.stop_within_sight=true"],
+    # each neighbour's acceleration and lateral speed observed too (env.neighbor_motion)
+    "defaults, neighbour motion": ["env.neighbor_motion=true"],
+    "flat, warm start, learning rate 0.0001, neighbour motion": [
+        "options.decision_period=0.1", "pretrain.teacher=rule-based", "optim.lr=0.0001", "env.neighbor_motion=true"],
     # the shield's speed limit: no accelerating at or above 130 km/h (UN R157's lane-keeping systems)
     "defaults, speed limit 130 km/h": ["shield.max_speed=36.1"],
     "flat, warm start, learning rate 0.0001, speed limit 130 km/h": [

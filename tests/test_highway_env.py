@@ -351,3 +351,36 @@ def test_compiled_step_matches_eager(traffic):
     assert (a["next", "termination"] == b["next", "termination"]).all()
     assert a["next", "done"].sum() > 6
     torch.testing.assert_close(a.to_dict(), b.to_dict(), rtol=1e-4, atol=1e-4)
+
+
+def test_neighbor_motion_reads_the_recordings_rates():
+    """A lead braking at 3 m/s^2 from step 9 on and drifting left at 0.5 m/s, a left follower at
+    constant speed: the observed acceleration and lateral speed are theirs, slot by slot."""
+    from sadrl.scenarios.builders import follow_lane
+
+    sc = free_road_goal(speed=20.0, goal=(800.0, 900.0), horizon=100)
+    steps, dt = sc.horizon + 1, sc.dt
+    v = torch.full((steps,), 25.0, dtype=torch.float64)
+    v[10:] = (25.0 - 3.0 * dt * torch.arange(1, steps - 9, dtype=torch.float64)).clamp_min(0.0)
+    lead = follow_lane(sc.lanes[1], 90.0, v, steps, dt)
+    lead.y[:] = lead.y + 0.5 * dt * torch.arange(steps, dtype=torch.float64)  # straight road along x
+    sc.tracks = [lead, follow_lane(sc.lanes[0], 30.0, 20.0, steps, dt)]
+    env = HighwayEnv(bank(sc), seed=0, config=HighwayConfig(neighbor_motion=True))
+    check_env_specs(env)
+    r = env.rollout(20, lambda td: td.set("action", torch.zeros(1, 2)))
+    motion = torch.cat((r["observation", "neighbor_motion"][0], r["next", "observation", "neighbor_motion"][0, -1:]))
+    accel = motion[..., 0] * ob.ACCEL_SCALE
+    lat = motion[..., 1] * ob.LATERAL_SPEED_SCALE
+    # v[t] - v[t-1] over dt: 0 up to step 9, -3 m/s^2 from step 10 (step 0: its first step's).
+    want = torch.zeros(21)
+    want[10:] = -3.0
+    torch.testing.assert_close(accel[:, SLOT["lead"]], want, atol=1e-3, rtol=0)
+    torch.testing.assert_close(lat[:, SLOT["lead"]], torch.full((21,), 0.5), atol=1e-3, rtol=0)
+    torch.testing.assert_close(motion[:, SLOT["left_follower"]], torch.zeros(21, 2), atol=1e-4, rtol=0)
+    empty = [SLOT[k] for k in ("left_lead", "follower", "right_lead", "right_follower")]
+    assert (motion[:, empty] == 0).all()
+    # Without the setting, the paper's observation alone.
+    assert "neighbor_motion" not in HighwayEnv(bank(sc), seed=0).observation_spec["observation"].keys()
+    with pytest.raises(ValueError, match="neighbor_motion needs open-loop replay"):
+        from sadrl.envs.reactive import ReactiveConfig
+        HighwayConfig(neighbor_motion=True, reactive=ReactiveConfig(vehicles=2))

@@ -54,6 +54,10 @@ class HighwayConfig:
             sub-envs) or ``"zero"`` (replaced by 0). Finite values beyond the bounds are
             always clipped to the action spec, then constrained by the vehicle model.
         compile: run the step's numerical core through ``torch.compile``.
+        neighbor_motion: also observe each neighbour's acceleration and lateral speed
+            (``("observation", "neighbor_motion")``, see :mod:`sadrl.envs.observation`): what a
+            radar tracker gives, beyond the paper's gaps and relative speeds. Off by default
+            (the paper's observation); open-loop replay only (not with ``reactive``).
         reactive: followers that would drive into the ego switch to IDM
             (:mod:`sadrl.envs.reactive`); off by default (``vehicles=0``): every other vehicle
             replays its recording open loop, as in the paper.
@@ -67,11 +71,15 @@ class HighwayConfig:
     allow_reverse: bool = False
     invalid_action: str = "raise"
     compile: bool = False
+    neighbor_motion: bool = False
     reactive: ReactiveConfig = field(default_factory=ReactiveConfig)
 
     def __post_init__(self):
         if self.invalid_action not in ("raise", "zero"):
             raise ValueError(f"HighwayConfig.invalid_action must be raise or zero, got {self.invalid_action!r}")
+        if self.neighbor_motion and self.reactive.vehicles:
+            raise ValueError("HighwayConfig.neighbor_motion needs open-loop replay (reactive.vehicles=0), "
+                             f"got reactive.vehicles={self.reactive.vehicles}")
         for name in ("standstill_time", "sensor_range"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"HighwayConfig.{name} must be positive, got {getattr(self, name)}")

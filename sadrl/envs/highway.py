@@ -30,7 +30,7 @@ from sadrl.envs.road import (
 )
 from sadrl.envs.state import EgoState, HighwayState
 from sadrl.envs import reactive as rx
-from sadrl.envs.traffic import cached_traffic_index, collision_candidates, lane_neighbors
+from sadrl.envs.traffic import cached_traffic_index, collision_candidates, lane_neighbors, recorded_motion
 
 __all__ = ["HighwayEnv"]
 
@@ -58,7 +58,8 @@ class HighwayEnv(EnvBase):
 
     Keys of a step's output (all with leading batch dim ``B``):
         ``("observation", "ego")`` ``(12,)``, ``("observation", "neighbors")`` ``(6, 4)``,
-        ``("observation", "goal")`` ``(2,)``: see :mod:`sadrl.envs.observation`.
+        ``("observation", "goal")`` ``(2,)``: see :mod:`sadrl.envs.observation`; with
+        ``config.neighbor_motion`` also ``("observation", "neighbor_motion")`` ``(6, 2)``.
         ``"termination"``: long :class:`~sadrl.envs.metrics.Termination` code (0 while running).
         ``("state", ...)``: the simulator state, :class:`~sadrl.envs.state.HighwayState`'s fields
         (``("state", "ego", "x")`` ... ``("state", "ego", "yaw")``: the ego's KS state;
@@ -90,6 +91,8 @@ class HighwayEnv(EnvBase):
         super().__init__(device=device, batch_size=torch.Size([batch_size]))
         self.config = config or HighwayConfig()
         self.bank = bank.validate().to(self.device)
+        #: The observation's entries.
+        self._obs_keys = ("ego", "neighbors", "goal") + (("neighbor_motion",) if self.config.neighbor_motion else ())
         self._prepare(self.bank)
         self._make_specs()
         self._fixed: Tensor | None = None
@@ -144,7 +147,7 @@ class HighwayEnv(EnvBase):
         ego0 = EgoState(*(f.to(torch.float32) for f in (
             cx - b * torch.cos(yaw), cy - b * torch.sin(yaw), torch.zeros_like(cx), bank.ego_v[scen], yaw)))
         ev = self._evaluate(scen, torch.zeros_like(scen), ego0, torch.zeros_like(ego0.v), hint0, self._window_centre)
-        return ego0, hint0, {k: ev[k] for k in ("ego", "neighbors", "goal", "hint", "s")}
+        return ego0, hint0, {k: ev[k] for k in (*self._obs_keys, "hint", "s")}
 
     def _make_specs(self) -> None:
         B, L = self.batch_size, self.bank.num_lanes
@@ -166,6 +169,9 @@ class HighwayEnv(EnvBase):
                 ego=Unbounded(shape=(*B, len(ob.EGO_FEATURES)), **f32),
                 neighbors=Unbounded(shape=(*B, len(ob.NEIGHBOR_SLOTS), len(ob.NEIGHBOR_FEATURES)), **f32),
                 goal=Unbounded(shape=(*B, len(ob.GOAL_FEATURES)), **f32),
+                **({"neighbor_motion": Unbounded(
+                    shape=(*B, len(ob.NEIGHBOR_SLOTS), len(ob.NEIGHBOR_MOTION_FEATURES)), **f32)}
+                   if self.config.neighbor_motion else {}),
                 shape=B, device=self.device,
             ),
             termination=Categorical(len(Termination), shape=B, dtype=torch.long, device=self.device),
@@ -286,7 +292,7 @@ class HighwayEnv(EnvBase):
         step_row = scen * self._T + t.clamp_max(self._T - 1)  # stepping past the end repeats the last step
         if reactive is None:
             cand = collision_candidates(self._traffic, step_row, ego_s)  # fields (B, 2K)
-            nb_veh, nb_present = lane_neighbors(self._traffic, step_row, ego_s, lane)
+            nb_veh, nb_present, nb_id = lane_neighbors(self._traffic, step_row, ego_s, lane, return_ids=True)
         else:  # reactive followers drive on from their last state, and more may switch
             cand, nb_veh, nb_present, reactive = rx.traffic_step(
                 reactive, self._traffic, scen, t, step_row, ego_s, ego_d, v, lane, bank.dt[scen], vp.length,
@@ -295,6 +301,10 @@ class HighwayEnv(EnvBase):
         hit = collides(box, (cand.x, cand.y, cand.cos_yaw, cand.sin_yaw, 0.5 * cand.length, 0.5 * cand.width),
                        cand.valid)
         nb = ob.neighbor_features(nb_veh, nb_present, ego_s, ego_d, v, vp.length, self.config.sensor_range)
+        motion = {}
+        if self.config.neighbor_motion:  # open-loop replay only (HighwayConfig checks)
+            motion["neighbor_motion"] = ob.neighbor_motion_features(
+                *recorded_motion(self._traffic, scen, t, nb_id, bank.dt[scen]), nb)
         # Goal.
         time = t.to(v.dtype) * bank.dt[scen]
         g_s, g_t, g_v = bank.goal_s[scen], bank.goal_time[scen], bank.goal_speed[scen]
@@ -312,7 +322,7 @@ class HighwayEnv(EnvBase):
         goal_obs = torch.stack((to_goal / ob.GOAL_DISTANCE_SCALE, (end - time) / ob.TIME_SCALE), dim=-1)
         return dict(ego=ego_obs, neighbors=nb, goal=goal_obs, hint=centre.segment[:, 0], s=ego_s, collision=hit,
                     offroad=offroad(corner_on_lane), in_goal=in_goal, centre_error=d_lane.abs() / hw_lane, time=time,
-                    reactive=reactive)
+                    reactive=reactive, **motion)
 
     def _advance(self, state: HighwayState, action: Tensor, low: Tensor, high: Tensor) -> tuple[HighwayState, dict[str, Tensor]]:
         """One step of every sub-env: dynamics, observation, termination and reward.
@@ -344,7 +354,7 @@ class HighwayEnv(EnvBase):
         after = HighwayState(ego=new, accel=accel, still=still, s=ev["s"], t=t, scenario=scen, hint=ev["hint"],
                              reactive=ev["reactive"])
         return after, dict(code=code, reward=reward, terminated=terminated, truncated=truncated,
-                           ego=ev["ego"], neighbors=ev["neighbors"], goal=ev["goal"])
+                           **{k: ev[k] for k in self._obs_keys})
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict["action"]
@@ -358,7 +368,7 @@ class HighwayEnv(EnvBase):
         terminated, truncated = out["terminated"], out["truncated"]
         return TensorDict(
             {
-                "observation": {"ego": out["ego"], "neighbors": out["neighbors"], "goal": out["goal"]},
+                "observation": {k: out[k] for k in self._obs_keys},
                 "termination": out["code"],
                 "state": state.to_dict(),
                 "reward": out["reward"][:, None],
@@ -387,8 +397,7 @@ class HighwayEnv(EnvBase):
         flag = torch.zeros(B, 1, dtype=torch.bool, device=dev)
         return TensorDict(
             {
-                "observation": {"ego": fill(obs0["ego"][scen]), "neighbors": fill(obs0["neighbors"][scen]),
-                                "goal": fill(obs0["goal"][scen])},
+                "observation": {k: fill(obs0[k][scen]) for k in self._obs_keys},
                 "termination": torch.zeros(B, dtype=torch.long, device=dev),
                 "state": HighwayState(
                     ego=EgoState(*(fill(f[scen]) for f in self._ego0)), accel=zero, still=zero.clone(),

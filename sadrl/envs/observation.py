@@ -18,8 +18,8 @@ from sadrl.envs.state import TrafficState
 __all__ = [
     "EGO_FEATURES", "NEIGHBOR_SLOTS", "NEIGHBOR_FEATURES", "GOAL_FEATURES", "EGO_INDEX", "SLOT_INDEX",
     "NEIGHBOR_INDEX", "SPEED_SCALE", "ACCEL_SCALE", "LATERAL_SCALE", "EDGE_SCALE", "GOAL_DISTANCE_SCALE",
-    "TIME_SCALE", "CURVATURE_SCALE", "EgoReading", "NeighborReading", "encode_ego", "decode_ego", "decode_neighbors",
-    "neighbor_features",
+    "TIME_SCALE", "CURVATURE_SCALE", "LATERAL_SPEED_SCALE", "EgoReading", "NeighborReading", "encode_ego",
+    "decode_ego", "decode_neighbors", "neighbor_features", "NEIGHBOR_MOTION_FEATURES", "neighbor_motion_features",
 ]
 
 SPEED_SCALE = 40.0  # [m/s]
@@ -29,6 +29,7 @@ EDGE_SCALE = 10.0  # [m]
 GOAL_DISTANCE_SCALE = 500.0  # [m]
 TIME_SCALE = 10.0  # [s]
 CURVATURE_SCALE = 0.01  # [1/m], a curve of radius 100 m
+LATERAL_SPEED_SCALE = 1.0  # [m/s], about a lane change's
 
 
 class EgoReading(NamedTuple):
@@ -89,6 +90,11 @@ EGO_FEATURES = EgoReading._fields
 NEIGHBOR_SLOTS = ("left_lead", "left_follower", "lead", "follower", "right_lead", "right_follower")
 #: ``observation/neighbors`` columns (see :class:`NeighborReading`).
 NEIGHBOR_FEATURES = NeighborReading._fields
+
+#: ``observation/neighbor_motion`` columns (with ``HighwayConfig.neighbor_motion``), per slot:
+#: acceleration / ACCEL_SCALE and lateral speed (positive left) / LATERAL_SPEED_SCALE, from the
+#: recording's last step (:func:`sadrl.envs.traffic.recorded_motion`); 0 where the slot is empty.
+NEIGHBOR_MOTION_FEATURES = ("acceleration", "lateral_speed")
 
 #: ``observation/goal`` columns.
 GOAL_FEATURES = (
@@ -177,3 +183,11 @@ def neighbor_features(
          present.to(gap.dtype)),
         dim=-1,
     )
+
+
+def neighbor_motion_features(acceleration: Tensor, lateral_speed: Tensor, neighbors: Tensor) -> Tensor:
+    """``("observation", "neighbor_motion")`` ``(B, 6, 2)`` from the slots' acceleration and lateral
+    speed ``(B, 6)`` [m/s^2, m/s] and their :func:`neighbor_features` (zero where a slot is empty)."""
+    present = neighbors[..., 3] > 0.5
+    motion = torch.stack((acceleration / ACCEL_SCALE, lateral_speed / LATERAL_SPEED_SCALE), dim=-1)
+    return torch.where(present[..., None], motion, torch.zeros_like(motion))

@@ -19,7 +19,7 @@ from torch import Tensor
 from sadrl.envs.state import TrafficState
 
 __all__ = ["TrafficIndex", "build_traffic_index", "cached_traffic_index", "vehicle_states", "collision_candidates",
-           "lane_neighbors", "lane_neighbors_with"]
+           "lane_neighbors", "lane_neighbors_with", "recorded_motion"]
 
 #: Recent results of :func:`build_traffic_index`, keyed by the tensors they came from.
 _INDEXES: OrderedDict = OrderedDict()
@@ -224,18 +224,47 @@ def _lane_places(index: TrafficIndex, step_row: Tensor, ego_s: Tensor, ego_lane:
     return index.lane_order[r].gather(2, pos), present
 
 
-def lane_neighbors(index: TrafficIndex, step_row: Tensor, ego_s: Tensor,
-                   ego_lane: Tensor) -> tuple[TrafficState, Tensor]:
+def lane_neighbors(index: TrafficIndex, step_row: Tensor, ego_s: Tensor, ego_lane: Tensor,
+                   return_ids: bool = False) -> tuple[TrafficState, Tensor] | tuple[TrafficState, Tensor, Tensor]:
     """Lead and follower in the left, own and right lane (see ``NEIGHBOR_SLOTS``).
 
     The lead of a lane is the first vehicle in it with ``s >= s_ego``, the follower the last
     with ``s < s_ego``.
 
     Returns:
-        ``(vehicles, present)``: their states, fields ``(B, 6)``, and ``(B, 6)`` bool.
+        ``(vehicles, present)``: their states, fields ``(B, 6)``, and ``(B, 6)`` bool; with
+        ``return_ids`` also their vehicle indices ``(B, 6)`` long (meaningless where absent).
     """
     vehicle, present = _lane_places(index, step_row, ego_s, ego_lane, (0, -1))
-    return vehicle_states(index, step_row, vehicle.reshape(-1, 6)), present.reshape(-1, 6)
+    vehicle = vehicle.reshape(-1, 6)
+    out = vehicle_states(index, step_row, vehicle), present.reshape(-1, 6)
+    return (*out, vehicle) if return_ids else out
+
+
+def recorded_motion(index: TrafficIndex, scen: Tensor, t: Tensor, vehicle: Tensor,
+                    dt: Tensor) -> tuple[Tensor, Tensor]:
+    """Acceleration and lateral speed of recorded vehicles ``(B, K)`` at step ``t`` ``(B,)``.
+
+    Backward differences over the step that ends at ``t`` (``dv / dt`` and ``dd / dt``, ``d``
+    the lateral offset from the reference lane); at step 0, and past the recording's end, the
+    difference over its first, and last, step. Zero where the vehicle is absent at either end.
+
+    Args:
+        scen: ``(B,)`` long scenario of each row; ``dt`` ``(B,)`` its step [s].
+
+    Returns:
+        ``(acceleration [m/s^2], lateral_speed [m/s])``, ``(B, K)`` each.
+    """
+    if index.T < 2:
+        zero = torch.zeros(vehicle.shape, device=vehicle.device)
+        return zero, zero.clone()
+    hi = t.clamp(1, index.T - 1)
+    now = vehicle_states(index, scen * index.T + hi, vehicle)
+    before = vehicle_states(index, scen * index.T + hi - 1, vehicle)
+    both = now.valid & before.valid
+    zero = torch.zeros_like(now.v)
+    return (torch.where(both, (now.v - before.v) / dt[:, None], zero),
+            torch.where(both, (now.d - before.d) / dt[:, None], zero))
 
 
 def lane_neighbors_with(index: TrafficIndex, step_row: Tensor, ego_s: Tensor, ego_lane: Tensor,
