@@ -116,3 +116,14 @@ def test_a_hierarchical_gym_step_is_one_decision():
     flat = HighwayOptionsGymEnv(free, options=OptionConfig(decision_period=0.1))
     flat.reset(seed=0)
     assert flat.step(left)[4]["steps"] == 1
+
+
+def test_views_return_the_neighbor_motion_an_env_config_asks_for(traffic):
+    from sadrl.envs.config import HighwayConfig
+
+    config = HighwayConfig(neighbor_motion=True)
+    for view in (HighwayGymEnv(traffic, config=config), HighwayOptionsGymEnv(traffic, config=config)):
+        check_env(view, skip_render_check=True)
+        obs, _ = view.reset(seed=0)
+        assert obs["neighbor_motion"].shape == (6, 2) and view.observation_space.contains(obs)
+    assert "neighbor_motion" not in HighwayGymEnv(traffic).reset(seed=0)[0]

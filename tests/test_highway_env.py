@@ -384,3 +384,26 @@ def test_neighbor_motion_reads_the_recordings_rates():
     with pytest.raises(ValueError, match="neighbor_motion needs open-loop replay"):
         from sadrl.envs.reactive import ReactiveConfig
         HighwayConfig(neighbor_motion=True, reactive=ReactiveConfig(vehicles=2))
+
+
+def test_a_checkpoint_trained_with_neighbor_motion_is_evaluated_with_it(tmp_path):
+    from tensordict.nn import InteractionType, set_interaction_type
+
+    from sadrl.evaluate import evaluate
+    from sadrl.evaluation_report import checkpoint_policy
+    from sadrl.modules.hierarchy import make_env
+    from sadrl.modules.networks import make_option_actor
+    from sadrl.trainers.checkpoints import save_checkpoint
+
+    bank = random_traffic_bank(4, seed=3)
+    env, _ = make_env(bank, batch_size=1, config=HighwayConfig(neighbor_motion=True))
+    torch.manual_seed(0)
+    actor = make_option_actor(env, hidden=(8,))
+    assert ("observation", "neighbor_motion") in actor.module[0].in_keys  # the flattener reads it
+    ckpt = save_checkpoint(tmp_path / "a.pt", {"actor": actor.state_dict(),
+                                               "config": "network:\n  hidden: [8]\nenv:\n  neighbor_motion: true\n"})
+    loaded, _ = checkpoint_policy(str(ckpt), bank)  # a plain env would not fit its first layer
+    td = env.reset()
+    with set_interaction_type(InteractionType.DETERMINISTIC):
+        torch.testing.assert_close(loaded(td.clone())["logits"], actor(td.clone())["logits"])
+    assert evaluate(loaded, bank).episodes == 4  # evaluate builds its env with the motion entry

@@ -91,8 +91,9 @@ class HighwayEnv(EnvBase):
         super().__init__(device=device, batch_size=torch.Size([batch_size]))
         self.config = config or HighwayConfig()
         self.bank = bank.validate().to(self.device)
-        #: The observation's entries.
-        self._obs_keys = ("ego", "neighbors", "goal") + (("neighbor_motion",) if self.config.neighbor_motion else ())
+        #: The entries under ``"observation"``, in the order they are documented above.
+        self.observation_entries = ("ego", "neighbors", "goal") + (
+            ("neighbor_motion",) if self.config.neighbor_motion else ())
         self._prepare(self.bank)
         self._make_specs()
         self._fixed: Tensor | None = None
@@ -147,7 +148,7 @@ class HighwayEnv(EnvBase):
         ego0 = EgoState(*(f.to(torch.float32) for f in (
             cx - b * torch.cos(yaw), cy - b * torch.sin(yaw), torch.zeros_like(cx), bank.ego_v[scen], yaw)))
         ev = self._evaluate(scen, torch.zeros_like(scen), ego0, torch.zeros_like(ego0.v), hint0, self._window_centre)
-        return ego0, hint0, {k: ev[k] for k in (*self._obs_keys, "hint", "s")}
+        return ego0, hint0, {k: ev[k] for k in (*self.observation_entries, "hint", "s")}
 
     def _make_specs(self) -> None:
         B, L = self.batch_size, self.bank.num_lanes
@@ -354,7 +355,7 @@ class HighwayEnv(EnvBase):
         after = HighwayState(ego=new, accel=accel, still=still, s=ev["s"], t=t, scenario=scen, hint=ev["hint"],
                              reactive=ev["reactive"])
         return after, dict(code=code, reward=reward, terminated=terminated, truncated=truncated,
-                           **{k: ev[k] for k in self._obs_keys})
+                           **{k: ev[k] for k in self.observation_entries})
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict["action"]
@@ -368,7 +369,7 @@ class HighwayEnv(EnvBase):
         terminated, truncated = out["terminated"], out["truncated"]
         return TensorDict(
             {
-                "observation": {k: out[k] for k in self._obs_keys},
+                "observation": {k: out[k] for k in self.observation_entries},
                 "termination": out["code"],
                 "state": state.to_dict(),
                 "reward": out["reward"][:, None],
@@ -397,7 +398,7 @@ class HighwayEnv(EnvBase):
         flag = torch.zeros(B, 1, dtype=torch.bool, device=dev)
         return TensorDict(
             {
-                "observation": {k: fill(obs0[k][scen]) for k in self._obs_keys},
+                "observation": {k: fill(obs0[k][scen]) for k in self.observation_entries},
                 "termination": torch.zeros(B, dtype=torch.long, device=dev),
                 "state": HighwayState(
                     ego=EgoState(*(fill(f[scen]) for f in self._ego0)), accel=zero, still=zero.clone(),

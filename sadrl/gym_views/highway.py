@@ -13,7 +13,7 @@ from sadrl.envs.bank import ScenarioBank
 from sadrl.envs.config import HighwayConfig
 from sadrl.envs.highway import HighwayEnv
 from sadrl.envs.metrics import Termination
-from sadrl.gym_views.spaces import (OBS_KEYS, RENDER_FPS, RENDER_MODES, action_space, check_render_mode,
+from sadrl.gym_views.spaces import (RENDER_FPS, RENDER_MODES, action_space, check_render_mode,
                                     default_bank, observation_space, show)
 
 __all__ = ["HighwayGymEnv", "HighwayVectorEnv"]
@@ -32,7 +32,7 @@ class _TorchBacked:
         self._view: dict = {}
 
     def _obs(self, td) -> dict[str, np.ndarray]:
-        return {k: td["observation", k].cpu().numpy() for k in OBS_KEYS}
+        return {k: td["observation", k].cpu().numpy() for k in self.sim.observation_entries}
 
     def _action(self, action) -> torch.Tensor:
         a = torch.as_tensor(np.asarray(action, dtype=np.float32), device=self.sim.device)

@@ -11,7 +11,7 @@ from torchrl.envs.utils import step_mdp
 from sadrl.envs.bank import ScenarioBank
 from sadrl.envs.config import HighwayConfig
 from sadrl.envs.metrics import Termination
-from sadrl.gym_views.spaces import (OBS_KEYS, RENDER_FPS, RENDER_MODES, check_render_mode, default_bank,
+from sadrl.gym_views.spaces import (RENDER_FPS, RENDER_MODES, check_render_mode, default_bank,
                                     observation_space, show)
 from sadrl.modules.decisions import DecisionRule
 from sadrl.modules.hierarchy import make_env
@@ -57,7 +57,7 @@ class HighwayOptionsGymEnv(gym.Env):
         self._view: dict = {}
 
     def _obs(self, td) -> dict[str, np.ndarray]:
-        out = {k: td["observation", k][0].cpu().numpy() for k in OBS_KEYS}
+        out = {k: td["observation", k][0].cpu().numpy() for k in self.env.base_env.observation_entries}
         out["action_mask"] = td["action_mask"][0].cpu().numpy().astype(np.int8)
         return out
 

@@ -11,7 +11,7 @@ from torchrl.envs.utils import step_mdp
 
 from sadrl.envs.bank import ScenarioBank
 from sadrl.envs.config import HighwayConfig
-from sadrl.gym_views.spaces import OBS_KEYS, RENDER_FPS, default_bank, observation_space
+from sadrl.gym_views.spaces import RENDER_FPS, default_bank, observation_space
 from sadrl.modules.decisions import DecisionRule
 from sadrl.modules.hierarchy import make_env
 from sadrl.modules.options import NUM_OPTIONS, OptionConfig
@@ -69,7 +69,7 @@ class HighwayOptionsVectorEnv(VectorEnv):
         self._pending = torch.zeros(num_envs, dtype=torch.bool, device=self.env.device)
 
     def _obs(self, td) -> dict[str, np.ndarray]:
-        out = {k: td["observation", k].cpu().numpy() for k in OBS_KEYS}
+        out = {k: td["observation", k].cpu().numpy() for k in self.env.base_env.observation_entries}
         out["action_mask"] = td["action_mask"].cpu().numpy().astype(np.int8)
         return out
 

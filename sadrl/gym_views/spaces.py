@@ -17,6 +17,8 @@ from sadrl.envs.highway import HighwayEnv
 __all__ = ["OBS_KEYS", "RENDER_FPS", "RENDER_MODES", "observation_space", "action_space", "default_bank",
            "check_render_mode", "show"]
 
+#: The paper's observation entries (``HighwayEnv.observation_entries`` adds ``"neighbor_motion"`` where
+#: the env's config asks for it; the views return the env's).
 OBS_KEYS = ("ego", "neighbors", "goal")
 RENDER_MODES = ["rgb_array", "human"]
 RENDER_FPS = 10  # one frame per simulator step of 0.1 s
@@ -48,8 +50,12 @@ def _bounds(config: HighwayConfig) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         return (np.nextafter(lo.astype(np.float32), np.float32(-inf)),
                 np.nextafter(hi.astype(np.float32), np.float32(inf)))
 
-    return {"ego": arrays(ego, ob.EGO_FEATURES), "neighbors": arrays(nb, ob.NEIGHBOR_FEATURES, len(ob.NEIGHBOR_SLOTS)),
-            "goal": arrays(goal, ob.GOAL_FEATURES)}
+    out = {"ego": arrays(ego, ob.EGO_FEATURES), "neighbors": arrays(nb, ob.NEIGHBOR_FEATURES, len(ob.NEIGHBOR_SLOTS)),
+           "goal": arrays(goal, ob.GOAL_FEATURES)}
+    if config.neighbor_motion:
+        motion = {"acceleration": (-inf, inf), "lateral_speed": (-inf, inf)}
+        out["neighbor_motion"] = arrays(motion, ob.NEIGHBOR_MOTION_FEATURES, len(ob.NEIGHBOR_SLOTS))
+    return out
 
 
 def observation_space(env: HighwayEnv) -> spaces.Dict:
