@@ -130,6 +130,17 @@ SETTINGS = {
     "defaults, neighbour motion": ["env.neighbor_motion=true"],
     "flat, warm start, learning rate 0.0001, neighbour motion": [
         "options.decision_period=0.1", "pretrain.teacher=rule-based", "optim.lr=0.0001", "env.neighbor_motion=true"],
+    "flat, warm start from the rule-based driver and the search, learning rate 0.0001, neighbour motion": [
+        "options.decision_period=0.1", "pretrain.teacher=rule-based+search", "optim.lr=0.0001",
+        "env.neighbor_motion=true"],
+    # the teacher: per training scenario the first constant option that reaches the goal (sadrl.trainers.teachers)
+    "flat, warm start from the best constant option only (one batch of A2C)": [
+        "options.decision_period=0.1", "pretrain.teacher=best-option", "collector.total_frames=2048"],
+    "flat, warm start from the best constant option, learning rate 0.0001": [
+        "options.decision_period=0.1", "pretrain.teacher=best-option", "optim.lr=0.0001"],
+    "flat, warm start from the best constant option only (one batch of A2C), neighbour motion": [
+        "options.decision_period=0.1", "pretrain.teacher=best-option", "collector.total_frames=2048",
+        "env.neighbor_motion=true"],
     # the shield's speed limit: no accelerating at or above 130 km/h (UN R157's lane-keeping systems)
     "defaults, speed limit 130 km/h": ["shield.max_speed=36.1"],
     "flat, warm start, learning rate 0.0001, speed limit 130 km/h": [

@@ -2,6 +2,7 @@
 its lane change is requested at its start time and once, and the rule-based driver keeps the
 scenarios it solves."""
 
+import pytest
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
@@ -67,3 +68,28 @@ def test_the_rule_based_driver_keeps_its_scenarios_and_the_search_fills_the_rest
     assert figures["pretrain/teacher_rule_solved"] == 0.5 and figures["pretrain/teacher_planned"] == 0.5
     _, ends = _episodes(bank, teacher, 400)
     assert ends.tolist() == [GOAL, GOAL]
+
+
+def test_the_best_option_teacher_picks_the_first_constant_option_that_reaches_the_goal():
+    from sadrl.modules.options import option_index
+    from sadrl.trainers.teachers import CONSTANT_OPTIONS, best_constant_option
+
+    free = free_road_goal(goal=(150.0, 250.0))  # keeping the lane is enough
+    right_free = stopped_car_ahead(gap=60.0, horizon=400)  # a stopped car ahead: change lanes
+    right_blocked = stopped_car_ahead(gap=60.0, horizon=400)  # ... and a crawling one in the right lane
+    right_blocked.tracks.append(follow_lane(right_blocked.lanes[2], 110.0, 3.0, right_blocked.horizon + 1,
+                                            right_blocked.dt))
+    bank = make_bank([free, right_free, right_blocked]).validate()
+    env, pilot = make_env(bank, batch_size=3)
+    teacher, figures = best_constant_option(env, pilot)
+    names = [option_index(*n.split("/")) for n in ("keep_lane/maintain", "change_right/maintain", "change_left/maintain")]
+    assert teacher.options.tolist() == names
+    assert figures["pretrain/teacher_unsolved"] == 0.0
+    assert [figures[f"pretrain/teacher_picks/{n.replace('/', '_')}"] for n in CONSTANT_OPTIONS[:3]] == pytest.approx([1 / 3] * 3)
+    td, ends = _episodes(bank, teacher, 400)
+    assert ends.tolist() == [GOAL, GOAL, GOAL]
+    assert (td["option"] == teacher.options[:, None]).all()  # it asks for its scenario's option at every step
+    # Where no option solves, the fallback drives.
+    stuck = teacher.__class__(torch.tensor([-1, names[1], -1]), maintain_policy())
+    td, _ = _episodes(bank, stuck, 5)
+    assert (td["option"][[0, 2]] == option_index("keep_lane", "maintain")).all() and (td["option"][1] == names[1]).all()

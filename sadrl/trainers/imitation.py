@@ -32,7 +32,7 @@ __all__ = ["TEACHERS", "PretrainConfig", "discounted_returns", "teacher_rollout"
 #: The teachers a run can start from (``none``: no warm start; ``rule-based+search``: the rule-based
 #: driver where it solves a training scenario, the search's plan where it does not,
 #: :func:`sadrl.trainers.teachers.rule_based_with_search`).
-TEACHERS = ("none", "rule-based", "rule-based+search")
+TEACHERS = ("none", "rule-based", "rule-based+search", "best-option")
 
 
 @dataclass(frozen=True)
@@ -40,8 +40,10 @@ class PretrainConfig:
     """The warm start of A2C and PPO (``pretrain.*``).
 
     Attributes:
-        teacher: ``none`` (the default: no warm start), ``rule-based`` or ``rule-based+search``
-            (the search's plans answer only along their own episodes: no DAgger with it).
+        teacher: ``none`` (the default: no warm start), ``rule-based``, ``rule-based+search``
+            (the search's plans answer only along their own episodes: no DAgger with it) or
+            ``best-option`` (per scenario the first constant option that reaches the goal,
+            :func:`sadrl.trainers.teachers.best_constant_option`).
         frames: frames of the teacher's rollouts (a whole number >= 1; not counted in
             ``collector.total_frames``).
         epochs: passes over the teacher's decisions (and, with DAgger, over all decisions so far).
@@ -134,7 +136,7 @@ def teacher_rollout(env, pilot, teacher, frames: int, gamma: float, student=None
         td.set("label", nxt.get("executed_option"))
     else:
         mask = td.get("action_mask")
-        asked = teacher(td.select("observation", "action_mask").clone()).get("option").reshape(-1)
+        asked = teacher(td.select("observation", "action_mask", "state").clone()).get("option").reshape(-1)
         td.set("label", safest_allowed(asked, mask.reshape(-1, mask.shape[-1])).reshape(td.shape))
     td.set("return", ret)
     td.set("finished", finished)
@@ -184,11 +186,13 @@ def warm_start(cfg, env, pilot, actor, critic) -> dict:
     if p.teacher == "none":
         return {}
     from sadrl.modules.baselines import RuleBasedDriver
-    from sadrl.trainers.teachers import rule_based_with_search
+    from sadrl.trainers.teachers import best_constant_option, rule_based_with_search
 
     known = {}
     if p.teacher == "rule-based+search":
         teacher, known = rule_based_with_search(env, pilot, cfg.shield)
+    elif p.teacher == "best-option":
+        teacher, known = best_constant_option(env, pilot, cfg.shield)
     else:
         teacher = RuleBasedDriver()
     data = teacher_rollout(env, pilot, teacher, p.frames, cfg.loss.gamma, stats=known)

@@ -7,6 +7,11 @@ rule-based driver in the training scenarios it solves, the search's plan in thos
 so that the clone sees, beside its teacher's habits, what would have reached the goal where its
 teacher fails. A plan is open loop (it knows the scenario's future): it answers only along its
 own episode, so this teacher cannot label the states another driver reaches (no DAgger).
+
+:func:`best_constant_option` makes the teacher called ``best-option``: in each training scenario
+the first of :data:`CONSTANT_OPTIONS` that reaches the goal when asked for at every step (the
+shield replacing it while it is not allowed), the rule-based driver where none does. Its answer
+depends on the scenario alone, so it labels any state of it (DAgger works).
 """
 
 from __future__ import annotations
@@ -18,7 +23,13 @@ from torch import Tensor
 
 from sadrl.scenarios.search import PLANS
 
-__all__ = ["PlanDriver", "rule_based_with_search"]
+__all__ = ["PlanDriver", "rule_based_with_search", "CONSTANT_OPTIONS", "ScenarioOption", "best_constant_option"]
+
+#: The options :func:`best_constant_option` tries, in its order of preference: the lane kept where
+#: that is enough, then the lane to the right (the slower lane, where traffic rules send a car),
+#: then the left; maintaining the speed before accelerating.
+CONSTANT_OPTIONS = ("keep_lane/maintain", "change_right/maintain", "change_left/maintain",
+                    "change_right/accelerate", "change_left/accelerate", "keep_lane/accelerate")
 
 
 class PlanDriver(TensorDictModuleBase):
@@ -90,3 +101,52 @@ def rule_based_with_search(env, pilot, shield=None) -> tuple[PlanDriver, dict]:
                "pretrain/teacher_planned": float((plans >= 0).float().mean())}
     return PlanDriver(plans, rule, pilot.dt), figures
 
+
+
+class ScenarioOption(TensorDictModuleBase):
+    """Sub-env ``i`` asks for option ``options[scenario_i]`` at every step, ``fallback``'s where that is -1.
+
+    Args:
+        options: ``(S,)`` long, an option index per scenario of the env's bank (-1: none).
+        fallback: the high-level module for the scenarios without one.
+    """
+
+    def __init__(self, options: Tensor, fallback: TensorDictModuleBase, out_key: str = "option"):
+        super().__init__()
+        self.options, self.fallback = options.long(), fallback
+        self.decision_period = 0.0
+        self.in_keys = sorted({*fallback.in_keys, ("state", "scenario")}, key=str)
+        self.out_keys = [out_key]
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        fallback = self.fallback(tensordict).get(self.out_keys[0])
+        scen = tensordict.get(("state", "scenario"))
+        chosen = self.options.to(scen.device)[scen].reshape(fallback.shape)
+        return tensordict.set(self.out_keys[0], torch.where(chosen >= 0, chosen, fallback))
+
+
+@torch.no_grad()
+def best_constant_option(env, pilot, shield=None,
+                         options: tuple[str, ...] = CONSTANT_OPTIONS) -> tuple[ScenarioOption, dict]:
+    """The first of ``options`` that reaches the goal in each of ``env``'s scenarios when asked for at
+    every step, the rule-based driver where none does; returns the teacher and its figures (the
+    share of the bank's scenarios each option is picked for, and the share none solves).
+    ``shield``: the env's :class:`~sadrl.modules.shield.ShieldConfig` (None: the defaults)."""
+    from sadrl.evaluate import evaluate_policies
+    from sadrl.envs.metrics import Termination
+    from sadrl.modules.baselines import ConstantOption, RuleBasedDriver
+
+    base = env.base_env
+    constant = [ConstantOption(name) for name in options]
+    for policy in constant:
+        policy.decision_period = 0.0  # asked for at every step, as the teacher asks
+    results = evaluate_policies(constant, base.bank, config=base.config, options=pilot.options, shield=shield,
+                                device=base.device)
+    solved = torch.stack([r.codes.cpu() == int(Termination.GOAL_REACHED) for r in results])  # (P, S)
+    first = solved.float().argmax(0)
+    index = torch.tensor([p.option for p in constant])
+    picked = torch.where(solved.any(0), index[first], -1)
+    figures = {f"pretrain/teacher_picks/{name.replace('/', '_')}": float((solved.any(0) & (first == k)).float().mean())
+               for k, name in enumerate(options)}
+    figures["pretrain/teacher_unsolved"] = float((~solved.any(0)).float().mean())
+    return ScenarioOption(picked, RuleBasedDriver(base.config.sensor_range)), figures
