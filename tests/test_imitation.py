@@ -82,6 +82,21 @@ def test_in_dagger_the_student_drives_and_the_teacher_labels():
     assert data.get("action_mask").gather(-1, data.get("label")[:, None]).all()
 
 
+
+def test_in_dagger_a_scenario_teacher_labels_the_states_the_student_reached():
+    from sadrl.modules.options import option_index
+    from sadrl.modules.shield import safest_allowed
+    from sadrl.scenarios.builders import random_traffic_bank
+    from sadrl.trainers.teachers import ScenarioOption
+
+    torch.manual_seed(1)
+    env, pilot = make_env(random_traffic_bank(8, seed=1), batch_size=8, seed=0)
+    left = option_index("change_left", "maintain")
+    teacher = ScenarioOption(torch.full((8,), left), RuleBasedDriver())  # reads the scenario of each state
+    data = teacher_rollout(env, pilot, teacher, 800, 0.99, student=make_option_actor(env))
+    want = safest_allowed(torch.full_like(data.get("label"), left), data.get("action_mask"))
+    assert torch.equal(data.get("label"), want) and (want == left).any() and (want != left).any()
+
 @pytest.mark.parametrize("algo", ["a2c", "ppo"])
 def test_a_run_with_a_teacher_starts_from_it_and_logs_the_fit(tmp_path, algo):
     common = ("collector.total_frames=320", "logger.backend=csv", "seed=5", "eval.interval_frames=320")
