@@ -138,6 +138,11 @@ SETTINGS = {
         "options.decision_period=0.1", "pretrain.teacher=best-option", "collector.total_frames=2048"],
     "flat, warm start from the best constant option, learning rate 0.0001": [
         "options.decision_period=0.1", "pretrain.teacher=best-option", "optim.lr=0.0001"],
+    "flat, warm start from the best constant option with 2 DAgger rounds only (one batch of A2C)": [
+        "options.decision_period=0.1", "pretrain.teacher=best-option", "pretrain.dagger_rounds=2",
+        "collector.total_frames=2048"],
+    "flat, warm start from the best constant option with 2 DAgger rounds, learning rate 0.0001": [
+        "options.decision_period=0.1", "pretrain.teacher=best-option", "pretrain.dagger_rounds=2", "optim.lr=0.0001"],
     "flat, warm start from the best constant option only (one batch of A2C), neighbour motion": [
         "options.decision_period=0.1", "pretrain.teacher=best-option", "collector.total_frames=2048",
         "env.neighbor_motion=true"],
@@ -204,8 +209,8 @@ def train_once(overrides: list[str], seed: int, workdir: Path) -> tuple[Path, fl
     if done.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed:\n{done.stderr[-2000:]}")
     # The warm start's figures (the teacher's, the fit's), the last value of each in the run's CSV files.
-    pretrain = {f"pretrain/{p.stem}": float(p.read_text().split()[-1].split(",")[-1])
-                for p in sorted((workdir / "runs").rglob("pretrain/*.csv"))}
+    pretrain = {"/".join(p.with_suffix("").parts[p.parts.index("pretrain"):]): float(p.read_text().split()[-1].split(",")[-1])
+                for p in sorted((workdir / "runs").rglob("*.csv")) if "pretrain" in p.parts}
     return ckpt, wall, {"trainer": trainer, **({"pretrain": pretrain} if pretrain else {}),
                         "command": " ".join([f"python -m sadrl.trainers.{trainer}", *overrides, f"seed={seed}"])}
 

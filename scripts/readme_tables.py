@@ -358,6 +358,26 @@ def failure_modes_table() -> str:
     return "\n".join(lines)
 
 
+def constant_options_table() -> str:
+    """``scripts/constant_options.py``'s rows: each constant option's G per test type, and their union."""
+    f = ROOT / "results" / "learner" / "constant-options.json"
+    if not f.exists():
+        return "_No results yet: run `python scripts/constant_options.py`._"
+    data = json.loads(f.read_text())
+    names = [*data["options"], "rule-based"]
+    lines = ["| type | episodes | " + " | ".join(f"`{n}`" if "/" in n else n for n in names)
+             + " | one of the six | one of the six or rule-based |",
+             "|---|---:|" + "---:|" * (len(names) + 2)]
+    for r in data["rows"]:
+        lines.append(f"| {r['kind']} | {r['episodes']} | " + " | ".join(f"{100 * r['goal'][n]:.0f}" for n in names)
+                     + f" | {100 * r['union']:.0f} | {100 * r['union_with_rule']:.0f} |")
+    m = data["machine"]
+    lines += ["", f"G in % on the test splits (each option asked for at every step, the shield replacing it while it "
+              f"is not allowed); \"one of the six\": the share of scenarios at least one constant option solves. "
+              f"Commit {data['commit'][:7]}, {m['cpu']}; command `{data['command']}`."]
+    return "\n".join(lines)
+
+
 BEFORE_RETIMING = (" Measured before the real-road egos were read at their recordings' true time step: their column"
                    " is left out (see the table of the following-distance rule for real-road egos); the shield"
                    " had no following-distance rule then.")
@@ -373,7 +393,7 @@ TABLES = {"learner": lambda: learner_table(drop=("real",), note=BEFORE_RETIMING)
           "learner-algorithms": lambda: learner_table("algorithms", ("current", "defaults")),
           "learner-warm": lambda: learner_table("warm", ("current", "defaults")),
           "learner-shield": lambda: learner_table("shield"), "learner-speeds": top_speeds_table,
-          "learner-failures": failure_modes_table,
+          "learner-failures": failure_modes_table, "learner-constant-options": constant_options_table,
           "learner-cutout": lambda: learner_table("cutout", ("shield", "defaults: 1 s, 256x8, following-distance rule")), "real-road": real_road_table, "reactive": reactive_table, "bench-a2c": a2c_bench_table, "bench-env": lambda: bench_table("env"), "default-set": default_set_table,
           "bench-stack": lambda: bench_table("stack"), "baselines": baselines_table, "bench-evaluate": evaluate_table,
           "bench-build": build_table, "bench-bare-loop": bare_loop_table}
