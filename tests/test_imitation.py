@@ -97,6 +97,15 @@ def test_in_dagger_a_scenario_teacher_labels_the_states_the_student_reached():
     want = safest_allowed(torch.full_like(data.get("label"), left), data.get("action_mask"))
     assert torch.equal(data.get("label"), want) and (want == left).any() and (want != left).any()
 
+
+def test_a_run_from_the_best_option_teacher_logs_its_picks(tmp_path):
+    last = train(config(tmp_path, "collector.total_frames=320", "logger.backend=csv", "seed=5",
+                        "pretrain.teacher=best-option", "pretrain.frames=1600", "pretrain.epochs=2",
+                        "pretrain.dagger_rounds=1"))
+    picks = {k: v for k, v in last.items() if k.startswith("pretrain/teacher_picks/")}
+    assert len(picks) == 6 and sum(picks.values()) + last["pretrain/teacher_unsolved"] == pytest.approx(1.0)
+    assert last["pretrain/frames"] == 3200 and 0.0 <= last["pretrain/accuracy"] <= 1.0
+
 @pytest.mark.parametrize("algo", ["a2c", "ppo"])
 def test_a_run_with_a_teacher_starts_from_it_and_logs_the_fit(tmp_path, algo):
     common = ("collector.total_frames=320", "logger.backend=csv", "seed=5", "eval.interval_frames=320")

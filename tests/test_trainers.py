@@ -365,7 +365,7 @@ def test_a2c_learns_a_type_a_scenario_that_maintain_fails(tmp_path):
     assert last["train/share_goal_reached"] > 0.1  # the sampling policy gets there too, more and more often
 
 
-@pytest.mark.parametrize("name", ["a2c_gpu", "a2c_sweep_local", "a2c_sweep_slurm", "a2c_warm"])
+@pytest.mark.parametrize("name", ["a2c_gpu", "a2c_sweep_local", "a2c_sweep_slurm", "a2c_warm", "a2c_dagger"])
 def test_gpu_and_sweep_configs_compose_and_pass_the_key_check(name):
     from hydra import compose, initialize_config_dir
 
@@ -376,10 +376,13 @@ def test_gpu_and_sweep_configs_compose_and_pass_the_key_check(name):
         cfg = compose(name, return_hydra_config=True)
     launcher = cfg.hydra.launcher._target_
     assert {"a2c_gpu": "BasicLauncher", "a2c_sweep_local": "JoblibLauncher", "a2c_sweep_slurm": "SlurmLauncher",
-            "a2c_warm": "BasicLauncher"}[name] in launcher
+            "a2c_warm": "BasicLauncher", "a2c_dagger": "BasicLauncher"}[name] in launcher
     built = typed(compose_config(name), A2CConfig)  # every key of the A2C schema, every value in range
     if name == "a2c_warm":
         assert built.pretrain.teacher == "rule-based" and built.options.decision_period == 0.1
+    if name == "a2c_dagger":  # the teacher, two DAgger rounds, then one batch of A2C
+        assert (built.pretrain.teacher, built.pretrain.dagger_rounds) == ("best-option", 2)
+        assert built.collector.total_frames == built.collector.frames_per_batch and built.options.decision_period == 0.1
 
 
 @pytest.mark.slow

@@ -1,0 +1,20 @@
+# The clone of the best-option teacher: python -m sadrl.trainers.a2c --config-name a2c_dagger [key=value ...]
+# In each training scenario the teacher asks, at every step, for the first constant option that
+# reaches the goal there (keep the lane, change right, change left; maintaining, then accelerating),
+# the rule-based driver where none does (pretrain.teacher=best-option). The actor and critic are
+# fitted to 200,000 frames of it, then to two DAgger rounds (the clone drives, the teacher labels
+# the states it reaches); A2C then runs one batch. The flat policy decides at every step, as the
+# teacher does. Measured on fresh test sets (README: "The clone of a teacher that knows which
+# option works").
+defaults:
+  - a2c
+  - _self_
+options:
+  decision_period: 0.1
+pretrain:
+  teacher: best-option
+  dagger_rounds: 2
+collector:
+  total_frames: 2048
+checkpoint:
+  path: checkpoints/a2c-dagger.pt
