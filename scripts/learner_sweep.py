@@ -144,6 +144,9 @@ SETTINGS = {
     "flat, warm start from the best constant option with 4 DAgger rounds only (one batch of A2C)": [
         "options.decision_period=0.1", "pretrain.teacher=best-option", "pretrain.dagger_rounds=4",
         "collector.total_frames=2048"],
+    "flat, warm start from the best constant option with 2 DAgger rounds of 600,000 frames only (one batch of A2C)": [
+        "options.decision_period=0.1", "pretrain.teacher=best-option", "pretrain.dagger_rounds=2",
+        "pretrain.frames=600000", "collector.total_frames=2048"],
     "flat, warm start from the best constant option with 2 DAgger rounds, learning rate 0.0001": [
         "options.decision_period=0.1", "pretrain.teacher=best-option", "pretrain.dagger_rounds=2", "optim.lr=0.0001"],
     "flat, warm start from the best constant option only (one batch of A2C), neighbour motion": [
