@@ -98,6 +98,7 @@ def test_in_dagger_a_scenario_teacher_labels_the_states_the_student_reached():
     assert torch.equal(data.get("label"), want) and (want == left).any() and (want != left).any()
 
 
+@pytest.mark.slow
 def test_a_run_from_the_best_option_teacher_logs_its_picks(tmp_path):
     last = train(config(tmp_path, "collector.total_frames=320", "logger.backend=csv", "seed=5",
                         "pretrain.teacher=best-option", "pretrain.frames=1600", "pretrain.epochs=2",
