@@ -21,6 +21,7 @@ from torchrl.envs import EnvBase
 from sadrl.envs import observation as ob
 from sadrl.envs.bank import ScenarioBank
 from sadrl.envs.config import HighwayConfig
+from sadrl.envs.draws import scenario_draw
 from sadrl.envs.dynamics import rk4_step
 from sadrl.envs.geometry import wrap_angle
 from sadrl.envs.metrics import Termination, collides, offroad, termination_code, termination_reward
@@ -33,17 +34,6 @@ from sadrl.envs import reactive as rx
 from sadrl.envs.traffic import cached_traffic_index, collision_candidates, lane_neighbors, recorded_motion
 
 __all__ = ["HighwayEnv"]
-
-
-def _hash32(x: Tensor) -> Tensor:
-    """A 32-bit integer hash (lowbias32) on int64 tensors holding values in [0, 2^32)."""
-    m = 0xFFFFFFFF
-    x = x & m
-    x = x ^ (x >> 16)
-    x = (x * 0x7FEB352D) & m
-    x = x ^ (x >> 15)
-    x = (x * 0x846CA68B) & m
-    return x ^ (x >> 16)
 
 
 class HighwayEnv(EnvBase):
@@ -235,9 +225,9 @@ class HighwayEnv(EnvBase):
             return self._fixed[which]
         if self.source is not None:
             return self.source.draw(self, which)
-        h = _hash32(_hash32(self._seeds[which]) ^ _hash32(self._episodes[which] + 0x5BD1E995))
+        drawn = scenario_draw(self._seeds[which], self._episodes[which], self.bank.batch_size[0])
         self._episodes[which] += 1
-        return h % self.bank.batch_size[0]
+        return drawn
 
     def render(self, tensordict: TensorDictBase, index: int | None = 0, text: str = "",
                style: FrameStyle | None = None) -> np.ndarray:
