@@ -23,7 +23,8 @@ from torch import Tensor
 
 from sadrl.scenarios.search import PLANS
 
-__all__ = ["PlanDriver", "rule_based_with_search", "CONSTANT_OPTIONS", "ScenarioOption", "best_constant_option"]
+__all__ = ["PlanDriver", "rule_based_with_search", "CONSTANT_OPTIONS", "ScenarioOption", "constant_options_solved",
+           "best_constant_option"]
 
 #: The options :func:`best_constant_option` tries, in its order of preference: the lane kept where
 #: that is enough, then the lane to the right (the slower lane, where traffic rules send a car),
@@ -126,25 +127,35 @@ class ScenarioOption(TensorDictModuleBase):
 
 
 @torch.no_grad()
+def constant_options_solved(bank, names: tuple[str, ...] = CONSTANT_OPTIONS, **settings) -> Tensor:
+    """``(len(names), S)`` bool: the scenarios of ``bank`` each constant option ``names`` reaches the goal in,
+    asked for at every step (the shield replacing it while it is not allowed), all in one batch.
+    ``settings``: :func:`~sadrl.evaluate.evaluate_policies`'s ``config``, ``options``, ``shield``, ``device``."""
+    from sadrl.evaluate import evaluate_policies
+    from sadrl.envs.metrics import Termination
+    from sadrl.modules.baselines import ConstantOption
+
+    constant = [ConstantOption(name) for name in names]
+    for policy in constant:
+        policy.decision_period = 0.0  # asked for at every step, as the teacher asks
+    results = evaluate_policies(constant, bank, **settings)
+    return torch.stack([r.codes.cpu() == int(Termination.GOAL_REACHED) for r in results])
+
+
 def best_constant_option(env, pilot, shield=None,
                          options: tuple[str, ...] = CONSTANT_OPTIONS) -> tuple[ScenarioOption, dict]:
     """The first of ``options`` that reaches the goal in each of ``env``'s scenarios when asked for at
     every step, the rule-based driver where none does; returns the teacher and its figures (the
     share of the bank's scenarios each option is picked for, and the share none solves).
     ``shield``: the env's :class:`~sadrl.modules.shield.ShieldConfig` (None: the defaults)."""
-    from sadrl.evaluate import evaluate_policies
-    from sadrl.envs.metrics import Termination
-    from sadrl.modules.baselines import ConstantOption, RuleBasedDriver
+    from sadrl.modules.baselines import RuleBasedDriver
+    from sadrl.modules.options import option_index
 
     base = env.base_env
-    constant = [ConstantOption(name) for name in options]
-    for policy in constant:
-        policy.decision_period = 0.0  # asked for at every step, as the teacher asks
-    results = evaluate_policies(constant, base.bank, config=base.config, options=pilot.options, shield=shield,
-                                device=base.device)
-    solved = torch.stack([r.codes.cpu() == int(Termination.GOAL_REACHED) for r in results])  # (P, S)
+    solved = constant_options_solved(base.bank, options, config=base.config, options=pilot.options, shield=shield,
+                                     device=base.device)  # (P, S)
     first = solved.float().argmax(0)
-    index = torch.tensor([p.option for p in constant])
+    index = torch.tensor([option_index(*name.split("/")) for name in options])
     picked = torch.where(solved.any(0), index[first], -1)
     figures = {f"pretrain/teacher_picks/{name.replace('/', '_')}": float((solved.any(0) & (first == k)).float().mean())
                for k, name in enumerate(options)}
