@@ -149,6 +149,12 @@ SETTINGS = {
         "pretrain.frames=600000", "collector.total_frames=2048"],
     "flat, warm start from the best constant option with 2 DAgger rounds, learning rate 0.0001": [
         "options.decision_period=0.1", "pretrain.teacher=best-option", "pretrain.dagger_rounds=2", "optim.lr=0.0001"],
+    "warm start from the best constant option with 2 DAgger rounds, options held 1 s, only (one batch of A2C)": [
+        "options.decision_period=1.0", "pretrain.teacher=best-option", "pretrain.dagger_rounds=2",
+        "collector.total_frames=2048"],
+    "flat, warm start from the best constant option with 2 DAgger rounds, hidden 256x256, only (one batch of A2C)": [
+        "options.decision_period=0.1", "pretrain.teacher=best-option", "pretrain.dagger_rounds=2",
+        "network.hidden=[256,256]", "collector.total_frames=2048"],
     "flat, warm start from the best constant option only (one batch of A2C), neighbour motion": [
         "options.decision_period=0.1", "pretrain.teacher=best-option", "collector.total_frames=2048",
         "env.neighbor_motion=true"],
