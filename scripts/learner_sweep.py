@@ -267,10 +267,12 @@ def main() -> int:
                     kept = Path(args.keep) / label.replace(" ", "").replace(",", "_").replace("/", "-") / f"seed{seed}.pt"
                     kept.parent.mkdir(parents=True, exist_ok=True)
                     shutil.copy2(ckpt, kept)
-            data["runs"].append({"setting": label, "overrides": overrides, "seed": seed, "wall_s": wall,
-                                 "commit": source_commit(), "trained_on": args.source or default_set_dir().name,
-                                 "frames": int(state["frames"]), "optimiser_steps": _steps(state), **info,
-                                 "test": result})
+            row = {"setting": label, "overrides": overrides, "seed": seed, "wall_s": wall,
+                   "commit": source_commit(), "trained_on": args.source or default_set_dir().name,
+                   "frames": int(state["frames"]), "optimiser_steps": _steps(state), **info, "test": result}
+            if out.exists():  # another sweep may have added rows since: keep them
+                data["runs"] = json.loads(out.read_text())["runs"]
+            data["runs"].append(row)
             atomic_write_json(out, data)
             print(f"{label} seed {seed} ({wall:.0f} s): "
                   + ", ".join(f"{k} {v['shares']['goal_reached']:.0%}" for k, v in result.items()), flush=True)
