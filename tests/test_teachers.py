@@ -93,3 +93,23 @@ def test_the_best_option_teacher_picks_the_first_constant_option_that_reaches_th
     stuck = teacher.__class__(torch.tensor([-1, names[1], -1]), maintain_policy())
     td, _ = _episodes(bank, stuck, 5)
     assert (td["option"][[0, 2]] == option_index("keep_lane", "maintain")).all() and (td["option"][1] == names[1]).all()
+
+
+def test_the_rule_based_teacher_with_the_best_option_keeps_the_rule_based_driver_where_it_solves():
+    from sadrl.modules.options import option_index
+    from sadrl.trainers.teachers import best_constant_option
+
+    blocked = stopped_car_ahead(gap=60.0, horizon=400)  # a crawling car in the left lane: the rule-based driver stops
+    blocked.tracks.append(follow_lane(blocked.lanes[0], 110.0, 3.0, blocked.horizon + 1, blocked.dt))
+    bank = make_bank([stopped_car_ahead(gap=60.0, horizon=400), blocked]).validate()
+    env, pilot = make_env(bank, batch_size=2)
+    only_options, _ = best_constant_option(env, pilot)
+    teacher, figures = best_constant_option(env, pilot, rule_first=True)
+    right = option_index("change_right", "maintain")
+    assert only_options.options.tolist() == [right, right]  # both solved by changing right
+    assert teacher.options.tolist() == [-1, right]  # the rule-based driver keeps the first (it solves it)
+    assert figures["pretrain/teacher_picks/rule_based"] == 0.5
+    assert figures["pretrain/teacher_picks/change_right_maintain"] == 0.5
+    assert figures["pretrain/teacher_unsolved"] == 0.0
+    _, ends = _episodes(bank, teacher, 400)
+    assert ends.tolist() == [GOAL, GOAL]

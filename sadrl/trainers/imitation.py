@@ -31,8 +31,9 @@ __all__ = ["TEACHERS", "PretrainConfig", "discounted_returns", "teacher_rollout"
 
 #: The teachers a run can start from (``none``: no warm start; ``rule-based+search``: the rule-based
 #: driver where it solves a training scenario, the search's plan where it does not,
-#: :func:`sadrl.trainers.teachers.rule_based_with_search`).
-TEACHERS = ("none", "rule-based", "rule-based+search", "best-option")
+#: :func:`sadrl.trainers.teachers.rule_based_with_search`; ``rule-based+best-option``: the rule-based
+#: driver where it solves one, the first constant option that does elsewhere).
+TEACHERS = ("none", "rule-based", "rule-based+search", "best-option", "rule-based+best-option")
 
 
 @dataclass(frozen=True)
@@ -43,7 +44,8 @@ class PretrainConfig:
         teacher: ``none`` (the default: no warm start), ``rule-based``, ``rule-based+search``
             (the search's plans answer only along their own episodes: no DAgger with it) or
             ``best-option`` (per scenario the first constant option that reaches the goal,
-            :func:`sadrl.trainers.teachers.best_constant_option`).
+            :func:`sadrl.trainers.teachers.best_constant_option`) or ``rule-based+best-option``
+            (the rule-based driver where it solves the scenario, the best constant option elsewhere).
         frames: frames of the teacher's rollouts (a whole number >= 1; not counted in
             ``collector.total_frames``).
         epochs: passes over the teacher's decisions (and, with DAgger, over all decisions so far).
@@ -191,8 +193,8 @@ def warm_start(cfg, env, pilot, actor, critic) -> dict:
     known = {}
     if p.teacher == "rule-based+search":
         teacher, known = rule_based_with_search(env, pilot, cfg.shield)
-    elif p.teacher == "best-option":
-        teacher, known = best_constant_option(env, pilot, cfg.shield)
+    elif p.teacher in ("best-option", "rule-based+best-option"):
+        teacher, known = best_constant_option(env, pilot, cfg.shield, rule_first=p.teacher.startswith("rule"))
     else:
         teacher = RuleBasedDriver()
     data = teacher_rollout(env, pilot, teacher, p.frames, cfg.loss.gamma, stats=known)

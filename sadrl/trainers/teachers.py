@@ -11,7 +11,10 @@ own episode, so this teacher cannot label the states another driver reaches (no 
 :func:`best_constant_option` makes the teacher called ``best-option``: in each training scenario
 the first of :data:`CONSTANT_OPTIONS` that reaches the goal when asked for at every step (the
 shield replacing it while it is not allowed), the rule-based driver where none does. Its answer
-depends on the scenario alone, so it labels any state of it (DAgger works).
+depends on the scenario alone, so it labels any state of it (DAgger works). The teacher
+``rule-based+best-option`` keeps the rule-based driver in the training scenarios it solves and asks
+for the first constant option that reaches the goal only in the others: the clone then learns a
+reactive driver's habits, and where they fail, which option does.
 """
 
 from __future__ import annotations
@@ -127,37 +130,49 @@ class ScenarioOption(TensorDictModuleBase):
 
 
 @torch.no_grad()
-def constant_options_solved(bank, names: tuple[str, ...] = CONSTANT_OPTIONS, **settings) -> Tensor:
+def constant_options_solved(bank, names: tuple[str, ...] = CONSTANT_OPTIONS, rule_based: bool = False,
+                            **settings) -> Tensor:
     """``(len(names), S)`` bool: the scenarios of ``bank`` each constant option ``names`` reaches the goal in,
-    asked for at every step (the shield replacing it while it is not allowed), all in one batch.
+    asked for at every step (the shield replacing it while it is not allowed), all in one batch; with
+    ``rule_based`` a last row, the rule-based driver's (deciding at every step, as a teacher's fallback does).
     ``settings``: :func:`~sadrl.evaluate.evaluate_policies`'s ``config``, ``options``, ``shield``, ``device``."""
     from sadrl.evaluate import evaluate_policies
     from sadrl.envs.metrics import Termination
-    from sadrl.modules.baselines import ConstantOption
+    from sadrl.modules.baselines import ConstantOption, RuleBasedDriver
 
-    constant = [ConstantOption(name) for name in names]
-    for policy in constant:
+    policies = [ConstantOption(name) for name in names]
+    for policy in policies:
         policy.decision_period = 0.0  # asked for at every step, as the teacher asks
-    results = evaluate_policies(constant, bank, **settings)
+    if rule_based:
+        from sadrl.envs.config import HighwayConfig
+
+        policies.append(RuleBasedDriver((settings.get("config") or HighwayConfig()).sensor_range))
+    results = evaluate_policies(policies, bank, **settings)
     return torch.stack([r.codes.cpu() == int(Termination.GOAL_REACHED) for r in results])
 
 
-def best_constant_option(env, pilot, shield=None,
-                         options: tuple[str, ...] = CONSTANT_OPTIONS) -> tuple[ScenarioOption, dict]:
+def best_constant_option(env, pilot, shield=None, options: tuple[str, ...] = CONSTANT_OPTIONS,
+                         rule_first: bool = False) -> tuple[ScenarioOption, dict]:
     """The first of ``options`` that reaches the goal in each of ``env``'s scenarios when asked for at
     every step, the rule-based driver where none does; returns the teacher and its figures (the
     share of the bank's scenarios each option is picked for, and the share none solves).
+    ``rule_first``: the rule-based driver also in the scenarios it solves itself (the teacher
+    ``rule-based+best-option``: a constant option only where the reactive driver fails).
     ``shield``: the env's :class:`~sadrl.modules.shield.ShieldConfig` (None: the defaults)."""
     from sadrl.modules.baselines import RuleBasedDriver
     from sadrl.modules.options import option_index
 
     base = env.base_env
-    solved = constant_options_solved(base.bank, options, config=base.config, options=pilot.options, shield=shield,
-                                     device=base.device)  # (P, S)
+    solved = constant_options_solved(base.bank, options, rule_based=rule_first, config=base.config,
+                                     options=pilot.options, shield=shield, device=base.device)  # (P [+1], S)
+    rule = solved[-1] if rule_first else torch.zeros_like(solved[0])
+    solved = solved[:len(options)] & ~rule
     first = solved.float().argmax(0)
     index = torch.tensor([option_index(*name.split("/")) for name in options])
     picked = torch.where(solved.any(0), index[first], -1)
     figures = {f"pretrain/teacher_picks/{name.replace('/', '_')}": float((solved.any(0) & (first == k)).float().mean())
                for k, name in enumerate(options)}
-    figures["pretrain/teacher_unsolved"] = float((~solved.any(0)).float().mean())
+    if rule_first:
+        figures["pretrain/teacher_picks/rule_based"] = float(rule.float().mean())
+    figures["pretrain/teacher_unsolved"] = float((~solved.any(0) & ~rule).float().mean())
     return ScenarioOption(picked, RuleBasedDriver(base.config.sensor_range)), figures
