@@ -155,6 +155,9 @@ SETTINGS = {
     "flat, warm start from the best constant option with 2 DAgger rounds, hidden 256x256, only (one batch of A2C)": [
         "options.decision_period=0.1", "pretrain.teacher=best-option", "pretrain.dagger_rounds=2",
         "network.hidden=[256,256]", "collector.total_frames=2048"],
+    "flat, warm start from the best constant option with 2 DAgger rounds, 5 epochs a fit, only (one batch of A2C)": [
+        "options.decision_period=0.1", "pretrain.teacher=best-option", "pretrain.dagger_rounds=2",
+        "pretrain.epochs=5", "collector.total_frames=2048"],
     # the teacher: the rule-based driver where it solves a training scenario, the first constant option elsewhere
     "flat, warm start from the rule-based driver and the best constant option with 2 DAgger rounds only (one batch of A2C)": [
         "options.decision_period=0.1", "pretrain.teacher=rule-based+best-option", "pretrain.dagger_rounds=2",
