@@ -158,6 +158,10 @@ SETTINGS = {
     "flat, warm start from the best constant option with 2 DAgger rounds, 5 epochs a fit, only (one batch of A2C)": [
         "options.decision_period=0.1", "pretrain.teacher=best-option", "pretrain.dagger_rounds=2",
         "pretrain.epochs=5", "collector.total_frames=2048"],
+    # the teacher's labels judged from each state: the first constant option that reaches the goal from there
+    "flat, warm start from the best constant option judged from each state, with 2 DAgger rounds only (one batch of A2C)": [
+        "options.decision_period=0.1", "pretrain.teacher=best-option-from-state", "pretrain.dagger_rounds=2",
+        "collector.total_frames=2048"],
     # the teacher: the rule-based driver where it solves a training scenario, the first constant option elsewhere
     "flat, warm start from the rule-based driver and the best constant option with 2 DAgger rounds only (one batch of A2C)": [
         "options.decision_period=0.1", "pretrain.teacher=rule-based+best-option", "pretrain.dagger_rounds=2",

@@ -98,6 +98,35 @@ def test_in_dagger_a_scenario_teacher_labels_the_states_the_student_reached():
     assert torch.equal(data.get("label"), want) and (want == left).any() and (want != left).any()
 
 
+def test_a_relabelled_rollout_keeps_its_share_of_states_and_takes_the_labels_named_for_them():
+    from sadrl.modules.options import option_index
+    from sadrl.modules.shield import safest_allowed
+    from sadrl.scenarios.builders import random_traffic_bank
+
+    torch.manual_seed(1)
+    env, pilot = make_env(random_traffic_bank(8, seed=1), batch_size=8, seed=0)
+    right = option_index("change_right", "maintain")
+    seen = {}
+
+    def relabel(states):  # change right in the states of even scenarios, nothing named in the others
+        seen["keys"] = set(states.keys())
+        scen = states.get(("state", "scenario")).reshape(-1)
+        return torch.where(scen % 2 == 0, right, -1)
+
+    stats = {}
+    data = teacher_rollout(env, pilot, RuleBasedDriver(), 800, 0.99, stats=stats, relabel=relabel, share=0.25)
+    assert data.shape[0] == 200  # a quarter of the 800 decisions
+    assert {"state", "pilot", "observation", "action_mask"} <= seen["keys"]  # it judged from whole states
+    full = teacher_rollout(env, pilot, RuleBasedDriver(), 800, 0.99, stats={})
+    assert not torch.equal(data.get("label"), full.get("label")[:200])
+    mask = data.get("action_mask")
+    named = safest_allowed(torch.full_like(data.get("label"), right), mask)
+    # where it named an option, the shield's nearest allowed one; elsewhere the teacher's own (an allowed one)
+    even = (data.get("label") == named)
+    assert even.float().mean() > 0.4 and mask.gather(-1, data.get("label")[:, None]).all()
+    assert 0.0 < stats["pretrain/relabelled"] < 1.0 and 0.0 < stats["pretrain/relabel_changed"] <= stats["pretrain/relabelled"]
+
+
 @pytest.mark.slow
 def test_a_run_from_the_best_option_teacher_logs_its_picks(tmp_path):
     last = train(config(tmp_path, "collector.total_frames=320", "logger.backend=csv", "seed=5",
@@ -203,6 +232,7 @@ def _env_and_teacher_data():
     (["pretrain.teacher=rule-based+search", "pretrain.dagger_rounds=1"], "dagger_rounds must be 0 with teacher"),
     (["pretrain.kl_coeff=1"], "kl_coeff needs a teacher"),
     (["pretrain.teacher=rule-based", "pretrain.kl_coeff=-1"], "kl_coeff must be >= 0"),
+    (["pretrain.teacher=best-option-from-state", "pretrain.label_share=0"], "label_share must be in"),
 ])
 def test_bad_warm_start_settings_stop_before_training(tmp_path, overrides, message):
     from sadrl.trainers.compose import typed

@@ -113,3 +113,28 @@ def test_the_rule_based_teacher_with_the_best_option_keeps_the_rule_based_driver
     assert figures["pretrain/teacher_unsolved"] == 0.0
     _, ends = _episodes(bank, teacher, 400)
     assert ends.tolist() == [GOAL, GOAL]
+
+
+def test_the_options_that_reach_the_goal_are_judged_from_each_state_not_from_the_start():
+    # A stopped car 60 m ahead: from the start changing right solves it and keeping the lane does
+    # not; once a driver has changed right, keeping the lane solves it too. 3 m behind it at
+    # 20 m/s nothing does.
+    from sadrl.modules.baselines import ConstantOption
+    from sadrl.modules.options import option_index
+    from sadrl.trainers.teachers import CONSTANT_OPTIONS, StateOptionLabels
+
+    bank = make_bank([stopped_car_ahead(gap=60.0, horizon=400), stopped_car_ahead(gap=3.0, horizon=400)]).validate()
+    td, ends = _episodes(bank, ConstantOption("change_right/maintain"), 400)
+    assert ends.tolist() == [GOAL, int(Termination.COLLISION)]
+    changing = (td["next", "pilot", "direction"][0] != 0).long()
+    begun = int(changing.argmax())
+    changed = begun + int((changing[begun:] == 0).long().argmax()) + 5  # a few steps after the change ended
+    states = torch.stack([td[0, 0], td[0, changed], td[1, 0]]).exclude("next")
+    labels = StateOptionLabels(bank, batch_size=12)  # two states' six options a batch: the last one padded
+    solved = labels.solved(states)  # (options, states)
+    keep, right = CONSTANT_OPTIONS.index("keep_lane/maintain"), CONSTANT_OPTIONS.index("change_right/maintain")
+    assert solved.shape == (len(CONSTANT_OPTIONS), 3)
+    assert not solved[keep, 0] and solved[right, 0]
+    assert solved[keep, 1]  # on the right lane now: keeping it passes the car
+    assert not solved[:, 2].any()
+    assert labels(states).tolist() == [option_index("change_right", "maintain"), option_index("keep_lane", "maintain"), -1]

@@ -32,8 +32,11 @@ __all__ = ["TEACHERS", "PretrainConfig", "discounted_returns", "teacher_rollout"
 #: The teachers a run can start from (``none``: no warm start; ``rule-based+search``: the rule-based
 #: driver where it solves a training scenario, the search's plan where it does not,
 #: :func:`sadrl.trainers.teachers.rule_based_with_search`; ``rule-based+best-option``: the rule-based
-#: driver where it solves one, the first constant option that does elsewhere).
-TEACHERS = ("none", "rule-based", "rule-based+search", "best-option", "rule-based+best-option")
+#: driver where it solves one, the first constant option that does elsewhere; ``best-option-from-state``:
+#: ``best-option`` drives, and each state is labelled with the first constant option that reaches the goal
+#: from it, :class:`sadrl.trainers.teachers.StateOptionLabels`).
+TEACHERS = ("none", "rule-based", "rule-based+search", "best-option", "rule-based+best-option",
+            "best-option-from-state")
 
 
 @dataclass(frozen=True)
@@ -45,7 +48,10 @@ class PretrainConfig:
             (the search's plans answer only along their own episodes: no DAgger with it) or
             ``best-option`` (per scenario the first constant option that reaches the goal,
             :func:`sadrl.trainers.teachers.best_constant_option`) or ``rule-based+best-option``
-            (the rule-based driver where it solves the scenario, the best constant option elsewhere).
+            (the rule-based driver where it solves the scenario, the best constant option elsewhere)
+            or ``best-option-from-state`` (``best-option`` drives; a share ``label_share`` of the
+            states of every rollout is kept, each labelled with the first constant option that
+            reaches the goal from it, its own label where none does).
         frames: frames of the teacher's rollouts (a whole number >= 1; not counted in
             ``collector.total_frames``).
         epochs: passes over the teacher's decisions (and, with DAgger, over all decisions so far).
@@ -56,6 +62,8 @@ class PretrainConfig:
         lr: Adam's learning rate for the fit.
         kl_coeff: weight of the KL divergence from the clone in the loss of the reinforcement
             learning that follows (0: none; needs a teacher).
+        label_share: with ``best-option-from-state``, the share of each rollout's decisions kept
+            and labelled from their state (each costs one episode's rest per constant option).
     """
 
     teacher: str = "none"
@@ -65,6 +73,7 @@ class PretrainConfig:
     minibatch_size: int = 1024
     lr: float = 0.001
     kl_coeff: float = 0.0
+    label_share: float = 0.1
 
     def __post_init__(self):
         if self.teacher not in TEACHERS:
@@ -80,6 +89,8 @@ class PretrainConfig:
                              "(a plan cannot label the states another driver reaches)")
         if not self.lr > 0:
             raise ValueError(f"PretrainConfig.lr must be > 0, got {self.lr!r}")
+        if not 0 < self.label_share <= 1:
+            raise ValueError(f"PretrainConfig.label_share must be in (0, 1], got {self.label_share!r}")
         if not self.kl_coeff >= 0:
             raise ValueError(f"PretrainConfig.kl_coeff must be >= 0, got {self.kl_coeff!r}")
         if self.kl_coeff and self.teacher == "none":
@@ -106,7 +117,7 @@ def discounted_returns(reward: Tensor, done: Tensor, gamma: float) -> tuple[Tens
 
 @torch.no_grad()
 def teacher_rollout(env, pilot, teacher, frames: int, gamma: float, student=None,
-                    stats: dict | None = None) -> TensorDictBase:
+                    stats: dict | None = None, relabel=None, share: float = 1.0) -> TensorDictBase:
     """The decision steps of ``frames`` frames on ``env`` (flat), with ``"label"``, ``"return"`` and
     ``"finished"`` (:func:`discounted_returns`).
 
@@ -115,7 +126,11 @@ def teacher_rollout(env, pilot, teacher, frames: int, gamma: float, student=None
     is the option the teacher would choose in each state the student reached (the shield's
     nearest allowed one, :func:`~sadrl.modules.shield.safest_allowed`). ``stats``, if given,
     gets the driver's episodes that ended and the share of them that reached the goal
-    (``pretrain/teacher_episodes``, ``pretrain/teacher_goal_share``).
+    (``pretrain/teacher_episodes``, ``pretrain/teacher_goal_share``). ``relabel`` (e.g.
+    :class:`~sadrl.trainers.teachers.StateOptionLabels`): a random ``share`` of the decisions is
+    kept, and ``relabel(states)`` (an option per state, -1: none) replaces their label where it
+    names one (the shield's nearest allowed option); ``stats`` then also gets the share it named
+    one for and the share of labels it changed (``pretrain/relabelled``, ``pretrain/relabel_changed``).
     """
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
@@ -142,10 +157,23 @@ def teacher_rollout(env, pilot, teacher, frames: int, gamma: float, student=None
         td.set("label", safest_allowed(asked, mask.reshape(-1, mask.shape[-1])).reshape(td.shape))
     td.set("return", ret)
     td.set("finished", finished)
-    flat = td.reshape(-1)
+    flat = td.exclude("next").reshape(-1)
     decision = flat.get("decision", None)
-    keep = flat.select("observation", "action_mask", "label", "return", "finished")
-    return keep if decision is None else keep[decision]
+    if decision is not None:
+        flat = flat[decision]
+    if relabel is not None:
+        n = flat.shape[0]
+        flat = flat[torch.randperm(n, device=flat.device)[:max(1, round(share * n))]]
+        judged = relabel(flat)
+        mask, label = flat.get("action_mask"), flat.get("label")
+        judged = judged.to(label.device)
+        better = safest_allowed(judged.clamp_min(0), mask.reshape(-1, mask.shape[-1])).reshape(label.shape)
+        new = torch.where(judged >= 0, better, label)
+        if stats is not None:
+            stats["pretrain/relabelled"] = float((judged >= 0).float().mean())
+            stats["pretrain/relabel_changed"] = float((new != label).float().mean())
+        flat.set("label", new)
+    return flat.select("observation", "action_mask", "label", "return", "finished")
 
 
 def imitate(actor, critic, data: TensorDictBase, epochs: int, minibatch_size: int, lr: float) -> dict:
@@ -188,19 +216,25 @@ def warm_start(cfg, env, pilot, actor, critic) -> dict:
     if p.teacher == "none":
         return {}
     from sadrl.modules.baselines import RuleBasedDriver
-    from sadrl.trainers.teachers import best_constant_option, rule_based_with_search
+    from sadrl.trainers.teachers import StateOptionLabels, best_constant_option, rule_based_with_search
 
-    known = {}
+    known, relabel = {}, None
     if p.teacher == "rule-based+search":
         teacher, known = rule_based_with_search(env, pilot, cfg.shield)
-    elif p.teacher in ("best-option", "rule-based+best-option"):
+    elif p.teacher in ("best-option", "rule-based+best-option", "best-option-from-state"):
         teacher, known = best_constant_option(env, pilot, cfg.shield, rule_first=p.teacher.startswith("rule"))
+        if p.teacher == "best-option-from-state":
+            base = env.base_env
+            relabel = StateOptionLabels(base.bank, config=base.config, options=pilot.options, shield=cfg.shield,
+                                        device=base.device)
     else:
         teacher = RuleBasedDriver()
-    data = teacher_rollout(env, pilot, teacher, p.frames, cfg.loss.gamma, stats=known)
+    share = p.label_share
+    data = teacher_rollout(env, pilot, teacher, p.frames, cfg.loss.gamma, stats=known, relabel=relabel, share=share)
     figures = imitate(actor, critic, data, p.epochs, p.minibatch_size, p.lr)
     for _ in range(p.dagger_rounds):
-        data = torch.cat([data, teacher_rollout(env, pilot, teacher, p.frames, cfg.loss.gamma, student=actor)])
+        data = torch.cat([data, teacher_rollout(env, pilot, teacher, p.frames, cfg.loss.gamma, student=actor,
+                                                relabel=relabel, share=share)])
         figures = imitate(actor, critic, data, p.epochs, p.minibatch_size, p.lr)
     frames = p.frames * (1 + p.dagger_rounds)
     return {**known, **figures, "pretrain/frames": frames, "pretrain/decisions": int(data.shape[0])}

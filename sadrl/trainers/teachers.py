@@ -15,6 +15,12 @@ depends on the scenario alone, so it labels any state of it (DAgger works). The 
 ``rule-based+best-option`` keeps the rule-based driver in the training scenarios it solves and asks
 for the first constant option that reaches the goal only in the others: the clone then learns a
 reactive driver's habits, and where they fail, which option does.
+
+:class:`StateOptionLabels` judges the constant options from any state instead of from the start:
+it runs each of them on from the state, to the end of its episode, and names the first that
+reaches the goal. The teacher ``best-option-from-state`` labels the states of its rollouts so:
+where a driver has already changed lanes, keeping the lane may now be what works, and where it
+drifted into a state its scenario's option no longer saves, another option may.
 """
 
 from __future__ import annotations
@@ -27,7 +33,7 @@ from torch import Tensor
 from sadrl.scenarios.search import PLANS
 
 __all__ = ["PlanDriver", "rule_based_with_search", "CONSTANT_OPTIONS", "ScenarioOption", "constant_options_solved",
-           "best_constant_option"]
+           "best_constant_option", "StateOptionLabels"]
 
 #: The options :func:`best_constant_option` tries, in its order of preference: the lane kept where
 #: that is enough, then the lane to the right (the slower lane, where traffic rules send a car),
@@ -176,3 +182,71 @@ def best_constant_option(env, pilot, shield=None, options: tuple[str, ...] = CON
         figures["pretrain/teacher_picks/rule_based"] = float(rule.float().mean())
     figures["pretrain/teacher_unsolved"] = float((~solved.any(0) & ~rule).float().mean())
     return ScenarioOption(picked, RuleBasedDriver(base.config.sensor_range)), figures
+
+
+class StateOptionLabels:
+    """The first of ``names`` that reaches the goal from each given state, asked for at every step
+    from there on (the shield replacing it while it is not allowed); -1 where none does.
+
+    A state is a rollout step's root entries (``"state"``, the pilot's and the decision rule's,
+    the observation and the mask) on an env of ``bank``; each is run on once per option, in
+    batches of ``batch_size`` rows (state-major), to the end of its episode.
+
+    Args:
+        bank: the scenarios the states belong to.
+        names: the constant options, in order of preference.
+        batch_size, config, options, shield, device: the env that runs them
+            (:func:`~sadrl.modules.hierarchy.make_env`).
+    """
+
+    def __init__(self, bank, names: tuple[str, ...] = CONSTANT_OPTIONS, *, batch_size: int = 4096, config=None,
+                 options=None, shield=None, device=None):
+        from sadrl.modules.baselines import ConstantOption
+        from sadrl.modules.hierarchy import PolicyMux, hierarchical_policy, make_env
+        from sadrl.modules.options import option_index
+
+        self.names, P = tuple(names), len(names)
+        self.per_batch = max(1, int(batch_size) // P)
+        self.env, pilot = make_env(bank, batch_size=self.per_batch * P, config=config, device=device, options=options,
+                                   shield=shield)
+        rows = torch.arange(P, device=self.env.device).repeat(self.per_batch)  # row r asks for option r % P
+        mux = PolicyMux([ConstantOption(n) for n in self.names], rows, option_key=pilot.option_key)
+        self.run = hierarchical_policy(mux, pilot, decision_period=0.0)
+        self.keys = list(self.env.reset().keys(True, True))
+        self.horizon = bank.horizon.to(self.env.device)
+        self.index = torch.tensor([option_index(*n.split("/")) for n in self.names])
+
+    @torch.no_grad()
+    def solved(self, states: TensorDictBase) -> Tensor:
+        """``(len(names), N)`` bool: which options reach the goal from each of the ``N`` ``states``."""
+        from torchrl.envs.utils import step_mdp
+
+        from sadrl.envs.metrics import Termination
+
+        N, P, n, dev = states.shape[0], len(self.names), self.per_batch, self.env.device
+        B = n * P
+        states = states.select(*self.keys)
+        out = torch.zeros(P, N, dtype=torch.bool)
+        for start in range(0, N, n):
+            idx = torch.arange(start, min(start + n, N))
+            k = len(idx)
+            chunk = torch.cat((idx, idx[-1].expand(n - k)))  # padded by repeating the last state
+            td = states[chunk.repeat_interleave(P)].to(dev)
+            t, scen = td.get(("state", "t")).reshape(B), td.get(("state", "scenario")).reshape(B)
+            code = torch.zeros(B, dtype=torch.long, device=dev)
+            for _ in range(int((self.horizon[scen] - t).max()) + 2):
+                td = self.env.step(self.run(td))
+                nxt = td.get("next")
+                ended = nxt.get("done").reshape(B) & (code == 0)
+                code = torch.where(ended, nxt.get("termination").reshape(B), code)
+                if bool((code != 0).all()):
+                    break
+                td = step_mdp(td, keep_other=True)
+            out[:, idx] = (code == int(Termination.GOAL_REACHED)).reshape(n, P)[:k].T.cpu()
+        return out
+
+    def __call__(self, states: TensorDictBase) -> Tensor:
+        """``(N,)`` long: the option index of the first of ``names`` that reaches the goal from each state, -1 where none."""
+        solved = self.solved(states)
+        first = solved.float().argmax(0)
+        return torch.where(solved.any(0), self.index[first], -1)
