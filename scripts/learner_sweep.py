@@ -165,6 +165,9 @@ SETTINGS = {
     "flat, warm start from the best constant option with 2 DAgger rounds only (one batch of A2C), neighbour motion": [
         "options.decision_period=0.1", "pretrain.teacher=best-option", "pretrain.dagger_rounds=2",
         "collector.total_frames=2048", "env.neighbor_motion=true"],
+    "flat, warm start from the best constant option with 2 DAgger rounds, learning rate 0.0001, KL to the clone 0.01": [
+        "options.decision_period=0.1", "pretrain.teacher=best-option", "pretrain.dagger_rounds=2", "optim.lr=0.0001",
+        "pretrain.kl_coeff=0.01"],
     # the teacher: the rule-based driver where it solves a training scenario, the first constant option elsewhere
     "flat, warm start from the rule-based driver and the best constant option with 2 DAgger rounds only (one batch of A2C)": [
         "options.decision_period=0.1", "pretrain.teacher=rule-based+best-option", "pretrain.dagger_rounds=2",
