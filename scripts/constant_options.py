@@ -22,19 +22,15 @@ sys.path.insert(0, str(ROOT / "scripts"))
 import torch  # noqa: E402
 
 from sadrl.bench import machine_info  # noqa: E402
-from sadrl.envs.metrics import Termination  # noqa: E402
-from sadrl.evaluate import evaluate  # noqa: E402
 from sadrl.experiments import source_commit  # noqa: E402
 from sadrl.io import atomic_write_json  # noqa: E402
-from sadrl.modules.baselines import RuleBasedDriver  # noqa: E402
 from sadrl.trainers.teachers import CONSTANT_OPTIONS, constant_options_solved  # noqa: E402
 from learner_sweep import test_banks  # noqa: E402  (scripts/, beside this file)
 
 
 def solved(bank) -> dict[str, torch.Tensor]:
     """``{policy: (S,) bool}``: which scenarios of ``bank`` each constant option and the rule-based driver solve."""
-    rule = evaluate(RuleBasedDriver(), bank).codes == int(Termination.GOAL_REACHED)
-    return {**dict(zip(CONSTANT_OPTIONS, constant_options_solved(bank))), "rule-based": rule}
+    return dict(zip((*CONSTANT_OPTIONS, "rule-based"), constant_options_solved(bank, rule_based=True)))
 
 
 def main() -> int:

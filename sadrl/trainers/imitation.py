@@ -167,7 +167,7 @@ def teacher_rollout(env, pilot, teacher, frames: int, gamma: float, student=None
         judged = relabel(flat)
         mask, label = flat.get("action_mask"), flat.get("label")
         judged = judged.to(label.device)
-        better = safest_allowed(judged.clamp_min(0), mask.reshape(-1, mask.shape[-1])).reshape(label.shape)
+        better = safest_allowed(judged.clamp_min(0), mask)  # flat: (N,) options, (N, 12) masks
         new = torch.where(judged >= 0, better, label)
         if stats is not None:
             stats["pretrain/relabelled"] = float((judged >= 0).float().mean())
