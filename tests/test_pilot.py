@@ -186,3 +186,13 @@ def test_lane_change_braked_to_a_stop_on_a_curve_ends_aligned():
     scenarios = [curve(300.0, 12.0) for _ in range(3)]
     holds = [lambda t: "brake", lambda t: "hard_brake", lambda t: "maintain" if t < 15 else "hard_brake"]
     check_braked_change_then_drive_on(scenarios, holds, 80)
+
+
+def test_the_pilot_remembers_the_last_lane_change_and_the_time_since_it_ended():
+    sc = free_road_goal(speed=25.0, goal=(990.0, 1000.0), horizon=400, num_lanes=3, lane=0)
+    plan = lambda t: option_index("change_right" if t == 0 else "keep_lane", "maintain")  # noqa: E731
+    out, _, _ = drive(bank(sc), plan, 50, shield=OFF)
+    last = [int(td["next", "pilot", "last"]) for td in out]
+    since = [float(td["next", "pilot", "since"]) for td in out]
+    assert last[:39] == [0] * 39 and last[39:] == [-1] * 11  # the change to the right ended at step 39
+    assert since[39] == 0.0 and since[49] == pytest.approx(1.0, abs=1e-5)  # ten steps of 0.1 s later

@@ -9,6 +9,7 @@ from sadrl.modules.baselines import RandomOption
 from sadrl.modules.hierarchy import hierarchical_policy, make_env
 from sadrl.modules.networks import make_option_actor
 from sadrl.modules.options import OPTIONS, option_index
+from sadrl.envs.metrics import Termination
 from sadrl.modules.shield import ShieldConfig, crossing_times, lane_change_safe, safest_allowed
 from sadrl.scenarios.builders import follow_lane, make_bank, random_traffic_bank
 from sadrl.scenarios.synthetic import generate
@@ -237,3 +238,128 @@ def test_stopping_within_sight_caps_the_speed_of_a_driver_that_always_accelerate
     sc.tracks = [follow_lane(sc.lanes[0], 50.0 + 4.508 + 3.0, 30.0, sc.horizon + 1, sc.dt)]  # 3 m < 5 m
     env, _ = make_env(bank(sc), shield=ShieldConfig(lead_decel=8.0))
     assert allowed(env.reset()) == {"keep_lane/hard_brake"}
+
+
+def _observation(lead_gap=None, left_lead=None, ego_offset=0.0, sensor_range=100.0):
+    """``(ego (1, 12), neighbors (1, 6, 4))`` on a 2-lane road, the ego in the right lane; ``left_lead``:
+    ``(gap [m], lateral offset from the ego [m])``."""
+    from sadrl.envs import observation as ob
+    one = lambda x: torch.tensor([float(x)])  # noqa: E731
+    ego = ob.encode_ego(ob.EgoReading(
+        speed=one(20.0), acceleration=one(0.0), steering_angle=one(0.0), lane_index=torch.tensor([1]),
+        lane_left_exists=one(1.0), lane_right_exists=one(0.0), lateral_offset=one(ego_offset), heading_error=one(0.0),
+        left_edge_distance=one(5.0), right_edge_distance=one(1.0), lane_width=one(3.5), lane_curvature=one(0.0)), 2)
+    nb = torch.zeros(1, 6, 4)
+    nb[:, :, 0] = 1.0  # absent slots read the sensor range
+    for slot, reading in (("lead", None if lead_gap is None else (lead_gap, 0.0)), ("left_lead", left_lead)):
+        if reading is not None:
+            nb[0, ob.SLOT_INDEX[slot]] = torch.tensor([reading[0] / sensor_range, -6.0 / ob.SPEED_SCALE,
+                                                       reading[1] / ob.LATERAL_SCALE, 1.0])
+    return ego, nb
+
+
+def _lateral_motion(speed):
+    """``neighbor_motion`` ``(1, 6, 2)``: the left lead moving sideways at ``speed`` [m/s] (positive left)."""
+    from sadrl.envs import observation as ob
+    motion = torch.zeros(1, 6, 2)
+    motion[0, ob.SLOT_INDEX["left_lead"], 1] = speed / ob.LATERAL_SPEED_SCALE
+    return motion
+
+
+@pytest.mark.parametrize("left_offset, lateral_speed, ego_offset, lead_gap, taken", [
+    (3.5, -1.0, 0.0, None, True),    # 3.5 - 2 s x 1 m/s = 1.5 m: its body (1.8 m) reaches past 2.65 m
+    (3.5, -0.3, 0.0, None, False),   # 3.5 - 0.6 = 2.9 m: it stays in its lane
+    (3.5, 1.0, 0.0, None, False),    # moving away
+    (3.5, None, 0.0, None, False),   # no motion observed: where it is now, in its lane
+    (2.5, None, 0.0, None, True),    # ... reaching into the ego's lane now
+    (2.9, None, -0.3, None, True),   # 2.6 m from the centre of the ego's lane (the ego sits 0.3 m right of it)
+    (3.5, -1.0, 0.0, 20.0, False),   # the own lane's lead is nearer (20 m against 30 m)
+    (3.5, -1.0, 0.0, 50.0, True),    # ... farther
+])
+def test_a_lead_beside_that_cuts_in_within_the_horizon_is_watched_as_the_own_lanes_lead(
+        left_offset, lateral_speed, ego_offset, lead_gap, taken):
+    from sadrl.envs import observation as ob
+    from sadrl.modules.shield import watched_neighbors
+    ego, nb = _observation(lead_gap=lead_gap, left_lead=(30.0, left_offset), ego_offset=ego_offset)
+    motion = None if lateral_speed is None else _lateral_motion(lateral_speed)
+    out = watched_neighbors(ego, nb, motion, horizon=2.0)
+    lead, left = ob.SLOT_INDEX["lead"], ob.SLOT_INDEX["left_lead"]
+    expected = nb[0, left] if taken else nb[0, lead]
+    assert torch.equal(out[0, lead], expected)
+    keep = [k for k in range(6) if k != lead]
+    assert torch.equal(out[0, keep], nb[0, keep])  # the lanes beside keep their vehicles
+
+
+def test_a_shield_that_watches_cut_ins_brakes_for_one_in_time():
+    # A vehicle 15 m ahead in the lane to the left, 6 m/s slower, moves into the ego's lane at up to
+    # 1.5 m/s; the ego asks to keep its lane at its speed at every step.
+    from sadrl.envs.config import HighwayConfig
+    from sadrl.envs.metrics import Termination
+    from sadrl.scenarios.synthetic import _lane_change, _track
+    from tests.scenarios import LANE
+    sc = free_road_goal(speed=20.0, goal=(600.0, 700.0), horizon=120, num_lanes=2, lane=1)
+    steps = sc.horizon + 1
+    sc.tracks = [_track(50.0 + 4.5 + 15.0, torch.full((steps,), 14.0, dtype=torch.float64),
+                        _lane_change(LANE, 0.0, 0.0, 1.5, steps, sc.dt), sc.dt)]
+    plan = lambda t: option_index("keep_lane", "maintain")  # noqa: E731
+    ends = {}
+    for horizon in (0.0, 2.0):
+        out, _, _ = drive(bank(sc), plan, 120, shield=ShieldConfig(cut_in_horizon=horizon),
+                          config=HighwayConfig(neighbor_motion=True))
+        ends[horizon] = int(out[-1]["next", "termination"])
+    # Watching only the vehicle whose centre is in its lane, the shield brakes too late; watching
+    # the cut-in 2 s ahead, it follows the vehicle until the scenario's time is up.
+    assert ends == {0.0: Termination.COLLISION, 2.0: Termination.TIMEOUT}
+
+
+def test_the_cut_in_horizon_cannot_be_negative():
+    with pytest.raises(ValueError, match="cut_in_horizon"):
+        ShieldConfig(cut_in_horizon=-1.0)
+
+
+def _changes(out):
+    """The steps at which a lane change starts, with its direction."""
+    dirs = [int(td["next", "pilot", "direction"]) for td in out]
+    return [(t, d) for t, d in enumerate(dirs) if d != 0 and (t == 0 or dirs[t - 1] == 0)]
+
+
+def test_the_return_hold_keeps_a_change_back_towards_the_lane_just_left_from_starting_for_its_time():
+    # A free road: change left, then ask to change right (back) at every step.
+    sc = free_road_goal(speed=25.0, goal=(990.0, 1000.0), horizon=400, num_lanes=3, lane=1)
+    plan = lambda t: option_index("change_left" if t == 0 else "change_right", "maintain")  # noqa: E731
+    starts = {}
+    for hold in (0.0, 3.0):
+        out, _, _ = drive(bank(sc), plan, 120, shield=ShieldConfig(return_hold=hold))
+        starts[hold] = _changes(out)
+    (t0, d0), (t1, d1) = starts[0.0][:2]
+    assert (d0, d1) == (1, -1) and t1 == 40  # without it: back at once when the first change has ended
+    assert starts[3.0][:2] == [(0, 1), (t1 + 30, -1)]  # held for 3 s (30 steps of 0.1 s)
+
+
+@pytest.mark.parametrize("lead, since, back_allowed", [
+    # the ego in the leftmost lane, 1 s after a change to the left
+    (None, 1.0, False),              # a free lane: no change back right
+    (None, 6.5, True),               # ... after the hold's 6 s
+    ((20.0, -10.0), 1.0, True),      # a lead 20 m ahead, 10 m/s slower: no option that stays keeps the distance
+    ((20.0, -5.0), 1.0, False),      # 5 m/s slower: braking hard does, so the hold holds
+])
+def test_the_return_hold_gives_way_only_where_every_other_option_is_less_safe(lead, since, back_allowed):
+    from sadrl.envs import observation as ob
+    from sadrl.modules.shield import option_mask
+    one = lambda x: torch.tensor([float(x)])  # noqa: E731
+    ego = ob.encode_ego(ob.EgoReading(
+        speed=one(25.0), acceleration=one(0.0), steering_angle=one(0.0), lane_index=torch.tensor([0]),
+        lane_left_exists=one(0.0), lane_right_exists=one(1.0), lateral_offset=one(0.0), heading_error=one(0.0),
+        left_edge_distance=one(1.0), right_edge_distance=one(5.0), lane_width=one(3.5), lane_curvature=one(0.0)), 3)
+    nb = torch.zeros(1, 6, 4)
+    nb[:, :, 0] = 1.0  # nobody within the sensor range of 100 m
+    if lead is not None:
+        nb[0, ob.SLOT_INDEX["lead"]] = torch.tensor([lead[0] / 100.0, lead[1] / ob.SPEED_SCALE, 0.0, 1.0])
+    zero = torch.zeros(1, dtype=torch.long)
+    state = dict(direction=zero, target=zero, elapsed=torch.zeros(1), offset0=torch.zeros(1),
+                 last=torch.ones(1, dtype=torch.long), since=torch.tensor([since]))
+    mask = option_mask(ego, nb, state, 3, 100.0, ShieldConfig(return_hold=6.0))["mask"][0]
+    right = [option_index("change_right", p) for p in ("accelerate", "maintain", "brake", "hard_brake")]
+    assert bool(mask[right].any()) == back_allowed
+    free = option_mask(ego, nb, state, 3, 100.0, ShieldConfig())["mask"][0]
+    assert free[right].any()  # without the hold the change back is allowed in every case

@@ -40,6 +40,8 @@ PILOT_STATE = (
     "target",  # long: index of the lane the change goes to (0 = leftmost)
     "elapsed",  # float: time since the lane change started [s]
     "offset0",  # float: lateral offset from the target lane's centre at the start [m], positive left
+    "last",  # long: direction of the last lane change that ended (+1 left, -1 right, 0 none yet)
+    "since",  # float: time since it ended [s]
 )
 STOP_DISTANCE = 1.0  # [m]
 
@@ -47,7 +49,8 @@ STOP_DISTANCE = 1.0  # [m]
 def pilot_state_spec(batch_shape: torch.Size | tuple = (), device: torch.device | str | None = None) -> Composite:
     """The spec of ``"pilot"``: a Composite of :data:`PILOT_STATE`."""
     batch_shape = torch.Size(batch_shape)
-    kinds = {"direction": torch.long, "target": torch.long, "elapsed": torch.float32, "offset0": torch.float32}
+    kinds = {"direction": torch.long, "target": torch.long, "elapsed": torch.float32, "offset0": torch.float32,
+             "last": torch.long, "since": torch.float32}
     return Composite(
         {k: Unbounded(shape=batch_shape, dtype=kinds[k], device=device) for k in PILOT_STATE},
         shape=batch_shape, device=device,
@@ -109,7 +112,7 @@ def pilot_step(
     f = ob.decode_ego(ego, num_lanes)
     lane, d, width = f.lane_index, f.lateral_offset, f.lane_width
     lat, lon = split_option(option.reshape(-1))
-    direction, target, elapsed, offset0 = (state[k] for k in PILOT_STATE)
+    direction, target, elapsed, offset0, last, since = (state[k] for k in PILOT_STATE)
     # Start a lane change where none runs and the target lane exists.
     want = torch.where(lat == CHANGE_LEFT, 1, torch.where(lat == CHANGE_RIGHT, -1, 0))
     possible = torch.where(want > 0, f.lane_left_exists, f.lane_right_exists) & (lat != KEEP_LANE)
@@ -169,7 +172,8 @@ def pilot_step(
     elapsed = torch.where(active, elapsed + dt * rate, 0.0)
     done = active & (elapsed >= T - 1e-4)
     new = dict(direction=torch.where(done, 0, direction), target=torch.where(active & ~done, target, 0),
-               elapsed=torch.where(done, 0.0, elapsed), offset0=torch.where(active & ~done, offset0, 0.0))
+               elapsed=torch.where(done, 0.0, elapsed), offset0=torch.where(active & ~done, offset0, 0.0),
+               last=torch.where(done, direction, last), since=torch.where(done, 0.0, (since + dt).clamp_max(1e4)))
     return torch.stack((steer, accel), dim=-1), new
 
 
@@ -190,6 +194,7 @@ def abort_lane_change(ego: Tensor, state: dict[str, Tensor], num_lanes: int, abo
         elapsed=torch.where(abort, 0.0, state["elapsed"]),
         offset0=torch.where(abort, f.lateral_offset - back.to(f.lateral_offset.dtype) * f.lane_width,
                             state["offset0"]),
+        last=state["last"], since=state["since"],
     )
 
 
@@ -262,7 +267,7 @@ class Pilot(TensorDictModuleBase):
         for k in PILOT_STATE:
             value = tensordict.get(("pilot", k), None)
             if value is None:
-                dtype = torch.long if k in ("direction", "target") else ego.dtype
+                dtype = torch.long if k in ("direction", "target", "last") else ego.dtype
                 value = torch.zeros(n, dtype=dtype, device=ego.device)
             state[k] = value.reshape(n)
         return state

@@ -20,7 +20,10 @@ should the lead brake at ``lead_decel``: the prediction above assumes constant s
 that brakes, or cuts out to reveal a slower vehicle, needs that margin. With
 ``stop_within_sight`` a lane with no lead in view is held to the same rule against a stopped
 vehicle at the end of the sensor range. Speed (``max_speed``, off by default): no accelerating
-at or above it.
+at or above it. Cut-ins (``cut_in_horizon``, off by default): a lead beside that moves into the
+ego's lane counts as its lead before its centre crosses the lane line. Returns (``return_hold``,
+off by default): no change back towards the lane just left for a while after a change ends,
+where the other options are as safe.
 
 Pure functions of the observation (read through :func:`~sadrl.envs.observation.decode_ego` and
 :func:`~sadrl.envs.observation.decode_neighbors`) compute the mask (:func:`option_mask`), with the
@@ -41,12 +44,14 @@ from torchrl.envs import Transform
 
 from sadrl.envs import observation as ob
 from sadrl.envs.dynamics import VEHICLE_TYPE_2
-from sadrl.envs.metrics import first_contact_batch_last, time_to_collision
+from sadrl.envs.metrics import first_contact_batch_last
 from sadrl.modules.following import following_times
+from sadrl.modules.lanes import crossing_times, lane_change_safe, watched_neighbors
 from sadrl.modules.options import CHANGE_LEFT, CHANGE_RIGHT, KEEP_LANE, LONGITUDINAL, NUM_OPTIONS, OptionConfig
-from sadrl.modules.pilot import PILOT_STATE, Pilot, abort_lane_change, lane_change_rate, smooth_step
+from sadrl.modules.pilot import PILOT_STATE, Pilot, abort_lane_change, lane_change_rate
 
-__all__ = ["ShieldConfig", "crossing_times", "lane_change_safe", "option_mask", "safest_allowed", "Shield"]
+__all__ = ["ShieldConfig", "crossing_times", "lane_change_safe", "option_mask", "safest_allowed", "watched_neighbors",
+           "Shield"]
 
 
 @dataclass(frozen=True)
@@ -74,6 +79,14 @@ class ShieldConfig:
             Off by default.
         max_speed: if positive, the accelerating longitudinal part is masked at or above this
             speed [m/s] (e.g. 36.1, the 130 km/h of UN R157's lane-keeping systems); 0: no limit.
+        cut_in_horizon: if positive, a lead of a lane beside whose body reaches into the ego's
+            lane within this many seconds (at its observed lateral speed, with
+            ``HighwayConfig.neighbor_motion``; where it is now without) is also watched as the own
+            lane's lead (:func:`watched_neighbors`) [s]. 0: the own lane's lead is the vehicle
+            whose centre is in it.
+        return_hold: if positive, for this many seconds after a lane change has ended no change
+            back towards the lane it left may start, unless every other option is predicted to meet
+            a vehicle (or to break the following distance) sooner than that change would [s]. 0: off.
     """
 
     min_gap: float = 5.0
@@ -85,58 +98,21 @@ class ShieldConfig:
     reaction_time: float = 0.1
     stop_within_sight: bool = False
     max_speed: float = 0.0
+    cut_in_horizon: float = 0.0
+    return_hold: float = 0.0
 
     def __post_init__(self):
         for name in ("min_gap", "min_ttc", "horizon"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"ShieldConfig.{name} must be positive, got {getattr(self, name)}")
-        for name in ("lead_decel", "reaction_time", "max_speed"):
+        for name in ("lead_decel", "reaction_time", "max_speed", "cut_in_horizon", "return_hold"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"ShieldConfig.{name} must be >= 0, got {getattr(self, name)}")
 
 
-def crossing_times(lane_width: Tensor, ego_width: float, duration: float) -> tuple[Tensor, Tensor]:
-    """When a lane change's quintic profile puts the ego's body into the target lane and out of its own.
-
-    Args:
-        lane_width: ``(B,)`` [m].
-        ego_width: [m].
-        duration: the lane change's duration [s].
-
-    Returns:
-        ``(enter, leave)`` ``(B,)`` [s] after the change's start.
-    """
-    w = lane_width.clamp_min(ego_width + 0.1)
-
-    def at(f: Tensor) -> Tensor:  # invert the smooth step by Newton's method (it is monotonic)
-        tau = f
-        for _ in range(6):
-            p, dp, _ = smooth_step(tau)
-            tau = (tau - (p - f) / dp.clamp_min(1e-3)).clamp(0.0, 1.0)
-        return tau * duration
-
-    return at(0.5 * (w - ego_width) / w), at(0.5 * (w + ego_width) / w)
-
-
-def lane_change_safe(gap: Tensor, rel_speed: Tensor, present: Tensor, cfg: ShieldConfig) -> Tensor:
-    """Whether the target lane's lead and follower leave room for a change.
-
-    Args:
-        gap, rel_speed, present: ``(B, 2)`` of the target lane's lead and follower (in that
-            order): gap [m], their speed minus the ego's [m/s], presence.
-        cfg: the thresholds.
-
-    Returns:
-        ``(B,)`` bool.
-    """
-    ttc = time_to_collision(gap, torch.stack((-rel_speed[:, 0], rel_speed[:, 1]), dim=-1))
-    ok = ((gap >= cfg.min_gap) & (ttc >= cfg.min_ttc)) | ~present
-    return ok[:, 0] & ok[:, 1]
-
-
 def option_mask(ego: Tensor, neighbors: Tensor, state: dict[str, Tensor], num_lanes: int, sensor_range: float,
                 cfg: ShieldConfig = ShieldConfig(), options: OptionConfig = OptionConfig(),
-                ego_width: float = VEHICLE_TYPE_2.width, core=None) -> dict[str, Tensor]:
+                ego_width: float = VEHICLE_TYPE_2.width, core=None, motion: Tensor | None = None) -> dict[str, Tensor]:
     """The shield's view of every option for each sub-env.
 
     Each option's prediction looks at the vehicles of the lanes the ego occupies while it
@@ -153,6 +129,8 @@ def option_mask(ego: Tensor, neighbors: Tensor, state: dict[str, Tensor], num_la
         options: what the options mean.
         ego_width: [m].
         core: the numerical core to run (:func:`_option_mask_core`, or a compiled copy).
+        motion: ``(B, 6, 2)`` ``("observation", "neighbor_motion")`` where the env observes it
+            (read by ``cfg.cut_in_horizon``).
 
     Returns:
         ``mask`` ``(B, 12)`` bool (at least one option allowed), ``collision_time`` ``(B, 12)``
@@ -160,13 +138,15 @@ def option_mask(ego: Tensor, neighbors: Tensor, state: dict[str, Tensor], num_la
         bool: running lane changes to abort.
     """
     core = core or _option_mask_core
+    neighbors = watched_neighbors(ego, neighbors, motion, cfg.cut_in_horizon) if cfg.cut_in_horizon > 0 else neighbors
     mask, collision_time, abort = core(ego, neighbors, state["direction"].to(ego.dtype), state["target"].to(ego.dtype),
-                                       state["elapsed"].to(ego.dtype), num_lanes, sensor_range, cfg, options, ego_width)
+                                       state["elapsed"].to(ego.dtype), state["last"].to(ego.dtype),
+                                       state["since"].to(ego.dtype), num_lanes, sensor_range, cfg, options, ego_width)
     return dict(mask=mask > 0.5, collision_time=collision_time, abort=abort > 0.5)
 
 
 def _option_mask_core(ego: Tensor, neighbors: Tensor, direction: Tensor, target: Tensor, elapsed: Tensor,
-                      num_lanes: int, sensor_range: float, cfg: ShieldConfig, options: OptionConfig,
+                      last: Tensor, since: Tensor, num_lanes: int, sensor_range: float, cfg: ShieldConfig, options: OptionConfig,
                       ego_width: float) -> tuple[Tensor, Tensor, Tensor]:
     """:func:`option_mask` with float inputs and outputs (1.0 = True), computed with the batch last.
 
@@ -241,11 +221,20 @@ def _option_mask_core(ego: Tensor, neighbors: Tensor, direction: Tensor, target:
     if cfg.max_speed > 0:  # accelerating at or above the limit counts as sooner than any collision
         over = (accel[:, None] > 0) & (v >= cfg.max_speed)  # (4, B)
         collision_time = torch.where(over.repeat(len(lat_ok), 1), -1.0, collision_time)
-    lat_mask = torch.cat([ok.expand(n_lon, -1) for ok in lat_ok], dim=0)
-    masked = torch.where(lat_mask, collision_time, -torch.inf)
-    best = masked[0]
-    for k in range(1, NUM_OPTIONS):  # a max over 12 rows; small reductions compile slowly on CPU
-        best = torch.maximum(best, masked[k])
+    def latest(lat_ok):  # the lateral mask (12, B) and the latest first contact among its options (B,)
+        lat_mask = torch.cat([ok.expand(n_lon, -1) for ok in lat_ok], dim=0)
+        masked = torch.where(lat_mask, collision_time, -torch.inf)
+        best = masked[0]
+        for k in range(1, NUM_OPTIONS):  # a max over 12 rows; small reductions compile slowly on CPU
+            best = torch.maximum(best, masked[k])
+        return lat_mask, best
+
+    lat_mask, best = latest(lat_ok)
+    if cfg.return_hold > 0:  # no change back towards the lane just left, where that costs no safety
+        recent = idle & (since < cfg.return_hold - 1e-4)
+        held_mask, held_best = latest((lat_ok[0], lat_ok[1] & ~(recent & (last < 0)), lat_ok[2] & ~(recent & (last > 0))))
+        keep = held_best >= best
+        lat_mask, best = torch.where(keep, held_mask, lat_mask), torch.where(keep, held_best, best)
     mask = lat_mask & (collision_time >= best)
     return mask.to(dt_).t(), collision_time.t(), abort.to(dt_)
 
@@ -316,7 +305,7 @@ class Shield(Transform):
             td.set("action_mask", torch.ones(*ego.shape[:-1], NUM_OPTIONS, dtype=torch.bool, device=ego.device))
             return td
         view = option_mask(ego, nb, state, self.pilot.num_lanes, self.sensor_range, self.config, self.pilot.options,
-                           self.pilot.vehicle.width, core=self._core)
+                           self.pilot.vehicle.width, core=self._core, motion=td.get(("observation", "neighbor_motion"), None))
         if view["abort"].any():
             new = abort_lane_change(ego, state, self.pilot.num_lanes, view["abort"])
             for k in PILOT_STATE:
