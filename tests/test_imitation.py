@@ -233,6 +233,7 @@ def _env_and_teacher_data():
     (["pretrain.kl_coeff=1"], "kl_coeff needs a teacher"),
     (["pretrain.teacher=rule-based", "pretrain.kl_coeff=-1"], "kl_coeff must be >= 0"),
     (["pretrain.teacher=best-option-from-state", "pretrain.label_share=0"], "label_share must be in"),
+    (["pretrain.teacher=rule-based", "pretrain.any_option=true"], "any_option needs teacher best-option"),
 ])
 def test_bad_warm_start_settings_stop_before_training(tmp_path, overrides, message):
     from sadrl.trainers.compose import typed
@@ -240,3 +241,55 @@ def test_bad_warm_start_settings_stop_before_training(tmp_path, overrides, messa
 
     with pytest.raises(ValueError, match=message):
         typed(compose_config("a2c", overrides), A2CConfig)
+
+
+def test_in_dagger_each_state_is_labelled_with_every_option_that_works_in_its_scenario():
+    from sadrl.modules.options import NUM_OPTIONS, option_index
+    from sadrl.modules.shield import safest_allowed
+    from sadrl.scenarios.builders import random_traffic_bank
+    from sadrl.trainers.teachers import ScenarioOption
+
+    torch.manual_seed(1)
+    env, pilot = make_env(random_traffic_bank(8, seed=1), batch_size=8, seed=0)
+    left, right = option_index("change_left", "maintain"), option_index("change_right", "maintain")
+    working = torch.zeros(8, NUM_OPTIONS, dtype=torch.bool)
+    working[:, left] = True  # left works in every scenario, right in the odd ones too
+    working[1::2, right] = True
+    teacher = ScenarioOption(torch.full((8,), left), RuleBasedDriver(), working=working)
+    data = teacher_rollout(env, pilot, teacher, 800, 0.99, student=make_option_actor(env), any_option=True)
+    mask, label, sets = data.get("action_mask"), data.get("label"), data.get("label_set")
+    to_left = safest_allowed(torch.full_like(label, left), mask)
+    to_right = safest_allowed(torch.full_like(label, right), mask)
+    assert sets.gather(-1, label[:, None]).all() and sets.gather(-1, to_left[:, None]).all()
+    assert (sets & ~mask).sum() == 0  # only options the shield allows there
+    two = sets.sum(-1) == 2
+    assert two.any() and (sets.sum(-1) <= 2).all()
+    # where a state's set holds two options, they are the nearest allowed to left and to right
+    assert (to_left[two] != to_right[two]).all()
+    assert sets[two].gather(-1, to_right[two][:, None]).all()
+
+
+def test_a_fit_to_label_sets_takes_any_option_of_the_set_as_right():
+    # One observation, labelled alternately with two options that both work there: cross-entropy
+    # to single labels can do no better than half of each; to the set, it puts its mass on the set.
+    from tensordict import TensorDict
+
+    env, _ = _env_and_teacher_data()
+    actor, critic = make_option_actor(env, hidden=(16,)), make_value_network(env, hidden=(16,))
+    _, data = _env_and_teacher_data()
+    one = data[:1].expand(256).clone()
+    label = torch.tensor([2, 6]).repeat(128)
+    one.set("label", label)
+    one.get("action_mask")[:] = True
+    fit = lambda d: imitate(actor, critic, d, 60, 64, 0.01)  # noqa: E731
+    single = fit(one.clone())
+    assert single["pretrain/accuracy"] < 0.6 and single["pretrain/cross_entropy"] > 0.6  # log 2 = 0.69 at best
+    sets = torch.zeros(256, 12, dtype=torch.bool)
+    sets[:, [2, 6]] = True
+    both = TensorDict({**{k: one.get(k) for k in ("observation", "action_mask", "label", "return", "finished")},
+                       "label_set": sets}, batch_size=[256])
+    figures = fit(both)
+    assert figures["pretrain/accuracy"] == 1.0 and figures["pretrain/cross_entropy"] < 0.05
+    with torch.no_grad():
+        probs = actor.get_dist(both[:1].clone()).probs[0]
+    assert float(probs[[2, 6]].sum()) > 0.95

@@ -89,6 +89,14 @@ def test_the_best_option_teacher_picks_the_first_constant_option_that_reaches_th
     td, ends = _episodes(bank, teacher, 400)
     assert ends.tolist() == [GOAL, GOAL, GOAL]
     assert (td["option"] == teacher.options[:, None]).all()  # it asks for its scenario's option at every step
+    # Every option that works, per scenario (pretrain.any_option's labels): keeping the lane only on the
+    # free road, changing right not where the right lane is blocked, changing left wherever the car stands.
+    works = lambda name: teacher.working[:, option_index(*name.split("/"))].tolist()  # noqa: E731
+    assert works("keep_lane/maintain") == [True, False, False]
+    assert works("change_right/maintain")[1:] == [True, False]
+    assert works("change_left/maintain")[1:] == [True, True]
+    assert not teacher.working[:, [option_index("keep_lane", p) for p in ("brake", "hard_brake")]].any()
+    assert figures["pretrain/teacher_working_options"] == pytest.approx(float(teacher.working.sum()) / 3)
     # Where no option solves, the fallback drives.
     stuck = teacher.__class__(torch.tensor([-1, names[1], -1]), maintain_policy())
     td, _ = _episodes(bank, stuck, 5)

@@ -64,6 +64,10 @@ class PretrainConfig:
             learning that follows (0: none; needs a teacher).
         label_share: with ``best-option-from-state``, the share of each rollout's decisions kept
             and labelled from their state (each costs one episode's rest per constant option).
+        any_option: with ``best-option``, every constant option that reaches the goal in a
+            scenario is a right label for its states, not only the first: the fit maximises their
+            summed probability, so that where several work the clone may pick the one its
+            observation points to (the teacher still drives its first).
     """
 
     teacher: str = "none"
@@ -74,6 +78,7 @@ class PretrainConfig:
     lr: float = 0.001
     kl_coeff: float = 0.0
     label_share: float = 0.1
+    any_option: bool = False
 
     def __post_init__(self):
         if self.teacher not in TEACHERS:
@@ -91,6 +96,8 @@ class PretrainConfig:
             raise ValueError(f"PretrainConfig.lr must be > 0, got {self.lr!r}")
         if not 0 < self.label_share <= 1:
             raise ValueError(f"PretrainConfig.label_share must be in (0, 1], got {self.label_share!r}")
+        if self.any_option and self.teacher != "best-option":
+            raise ValueError(f"PretrainConfig.any_option needs teacher best-option, got {self.teacher!r}")
         if not self.kl_coeff >= 0:
             raise ValueError(f"PretrainConfig.kl_coeff must be >= 0, got {self.kl_coeff!r}")
         if self.kl_coeff and self.teacher == "none":
@@ -117,7 +124,8 @@ def discounted_returns(reward: Tensor, done: Tensor, gamma: float) -> tuple[Tens
 
 @torch.no_grad()
 def teacher_rollout(env, pilot, teacher, frames: int, gamma: float, student=None,
-                    stats: dict | None = None, relabel=None, share: float = 1.0) -> TensorDictBase:
+                    stats: dict | None = None, relabel=None, share: float = 1.0,
+                    any_option: bool = False) -> TensorDictBase:
     """The decision steps of ``frames`` frames on ``env`` (flat), with ``"label"``, ``"return"`` and
     ``"finished"`` (:func:`discounted_returns`).
 
@@ -131,6 +139,10 @@ def teacher_rollout(env, pilot, teacher, frames: int, gamma: float, student=None
     kept, and ``relabel(states)`` (an option per state, -1: none) replaces their label where it
     names one (the shield's nearest allowed option); ``stats`` then also gets the share it named
     one for and the share of labels it changed (``pretrain/relabelled``, ``pretrain/relabel_changed``).
+    ``any_option`` (a teacher with ``working`` options per scenario,
+    :class:`~sadrl.trainers.teachers.ScenarioOption`): each decision also gets ``"label_set"``
+    ``(12,)`` bool, the label and the shield's nearest allowed option to each option that works in
+    its scenario (:func:`imitate` then takes any of them as right).
     """
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
@@ -157,6 +169,8 @@ def teacher_rollout(env, pilot, teacher, frames: int, gamma: float, student=None
         td.set("label", safest_allowed(asked, mask.reshape(-1, mask.shape[-1])).reshape(td.shape))
     td.set("return", ret)
     td.set("finished", finished)
+    if any_option:
+        td.set("label_set", _label_sets(td, teacher.working))
     flat = td.exclude("next").reshape(-1)
     decision = flat.get("decision", None)
     if decision is not None:
@@ -173,13 +187,32 @@ def teacher_rollout(env, pilot, teacher, frames: int, gamma: float, student=None
             stats["pretrain/relabelled"] = float((judged >= 0).float().mean())
             stats["pretrain/relabel_changed"] = float((new != label).float().mean())
         flat.set("label", new)
-    return flat.select("observation", "action_mask", "label", "return", "finished")
+    if any_option:
+        flat.set("label_set", flat.get("label_set") | torch.nn.functional.one_hot(flat.get("label"), 12).bool())
+    return flat.select("observation", "action_mask", "label", "return", "finished", *(("label_set",) if any_option else ()))
+
+
+def _label_sets(td: TensorDictBase, working: Tensor) -> Tensor:
+    """``td.shape + (12,)`` bool: for each step, the shield's nearest allowed option to every option
+    ``working`` ``(S, 12)`` names for the step's scenario."""
+    from sadrl.modules.shield import safest_allowed
+
+    mask = td.get("action_mask").reshape(-1, working.shape[-1])
+    works = working.to(mask.device)[td.get(("state", "scenario")).reshape(-1)]  # (N, 12)
+    sets = torch.zeros_like(mask)
+    for k in range(working.shape[-1]):
+        asked = torch.full(mask.shape[:1], k, dtype=torch.long, device=mask.device)
+        to = safest_allowed(asked, mask)
+        sets |= torch.nn.functional.one_hot(to, working.shape[-1]).bool() & works[:, k:k + 1]
+    return sets.reshape(mask.shape if td.ndim == 1 else (*td.shape, working.shape[-1]))
 
 
 def imitate(actor, critic, data: TensorDictBase, epochs: int, minibatch_size: int, lr: float) -> dict:
     """Fit ``actor`` to ``data["label"]`` and ``critic`` to ``data["return"]`` (finished episodes),
     in place; returns the last pass's figures: the share of steps where the actor's most likely
-    allowed option is the label, its cross-entropy and the critic's squared error."""
+    allowed option is the label, its cross-entropy and the critic's squared error. Where ``data``
+    holds ``"label_set"`` (``(N, 12)`` bool), any option of it counts as right: the actor's loss is
+    minus the log of their summed probability, and a hit is a most likely option among them."""
     params = list(actor.parameters()) + list(critic.parameters())
     optim = torch.optim.Adam(params, lr=lr)
     n = data.shape[0]
@@ -191,7 +224,11 @@ def imitate(actor, critic, data: TensorDictBase, epochs: int, minibatch_size: in
             part = data[idx].clone()
             dist = actor.get_dist(part)
             label = part.get("label")
-            ce = -dist.log_prob(label).mean()
+            sets = part.get("label_set", None)
+            if sets is None:
+                ce = -dist.log_prob(label).mean()
+            else:
+                ce = -torch.where(sets, dist.logits, -torch.inf).logsumexp(-1).mean()
             value = critic(part).get("state_value")[..., 0]
             weight = part.get("finished").float()
             se = ((value - part.get("return")) ** 2 * weight).sum() / weight.sum().clamp_min(1.0)
@@ -200,7 +237,8 @@ def imitate(actor, critic, data: TensorDictBase, epochs: int, minibatch_size: in
             torch.nn.utils.clip_grad_norm_(params, 1.0)
             optim.step()
             with torch.no_grad():
-                hits += float((dist.mode == label).float().sum())
+                right = (dist.mode == label) if sets is None else sets.gather(-1, dist.mode[:, None])[:, 0]
+                hits += float(right.float().sum())
                 ce_sum += float(ce) * len(idx)
                 se_sum += float(se) * len(idx)
                 seen += len(idx)
@@ -229,12 +267,13 @@ def warm_start(cfg, env, pilot, actor, critic) -> dict:
                                         device=base.device)
     else:
         teacher = RuleBasedDriver()
-    share = p.label_share
-    data = teacher_rollout(env, pilot, teacher, p.frames, cfg.loss.gamma, stats=known, relabel=relabel, share=share)
+    share, sets = p.label_share, p.any_option
+    data = teacher_rollout(env, pilot, teacher, p.frames, cfg.loss.gamma, stats=known, relabel=relabel, share=share,
+                           any_option=sets)
     figures = imitate(actor, critic, data, p.epochs, p.minibatch_size, p.lr)
     for _ in range(p.dagger_rounds):
         data = torch.cat([data, teacher_rollout(env, pilot, teacher, p.frames, cfg.loss.gamma, student=actor,
-                                                relabel=relabel, share=share)])
+                                                relabel=relabel, share=share, any_option=sets)])
         figures = imitate(actor, critic, data, p.epochs, p.minibatch_size, p.lr)
     frames = p.frames * (1 + p.dagger_rounds)
     return {**known, **figures, "pretrain/frames": frames, "pretrain/decisions": int(data.shape[0])}

@@ -119,11 +119,15 @@ class ScenarioOption(TensorDictModuleBase):
     Args:
         options: ``(S,)`` long, an option index per scenario of the env's bank (-1: none).
         fallback: the high-level module for the scenarios without one.
+        working: ``(S, 12)`` bool, every option that reaches the goal in each scenario when asked
+            for at every step (None: not known); :func:`~sadrl.trainers.imitation.teacher_rollout`
+            labels a state with all of them where ``any_option`` asks it to.
     """
 
-    def __init__(self, options: Tensor, fallback: TensorDictModuleBase, out_key: str = "option"):
+    def __init__(self, options: Tensor, fallback: TensorDictModuleBase, out_key: str = "option",
+                 working: Tensor | None = None):
         super().__init__()
-        self.options, self.fallback = options.long(), fallback
+        self.options, self.fallback, self.working = options.long(), fallback, working
         self.decision_period = 0.0
         self.in_keys = sorted({*fallback.in_keys, ("state", "scenario")}, key=str)
         self.out_keys = [out_key]
@@ -166,7 +170,7 @@ def best_constant_option(env, pilot, shield=None, options: tuple[str, ...] = CON
     ``rule-based+best-option``: a constant option only where the reactive driver fails).
     ``shield``: the env's :class:`~sadrl.modules.shield.ShieldConfig` (None: the defaults)."""
     from sadrl.modules.baselines import RuleBasedDriver
-    from sadrl.modules.options import option_index
+    from sadrl.modules.options import NUM_OPTIONS, option_index
 
     base = env.base_env
     solved = constant_options_solved(base.bank, options, rule_based=rule_first, config=base.config,
@@ -181,7 +185,10 @@ def best_constant_option(env, pilot, shield=None, options: tuple[str, ...] = CON
     if rule_first:
         figures["pretrain/teacher_picks/rule_based"] = float(rule.float().mean())
     figures["pretrain/teacher_unsolved"] = float((~solved.any(0) & ~rule).float().mean())
-    return ScenarioOption(picked, RuleBasedDriver(base.config.sensor_range)), figures
+    working = torch.zeros(solved.shape[1], NUM_OPTIONS, dtype=torch.bool)
+    working[:, index] = solved.t()
+    figures["pretrain/teacher_working_options"] = float(solved.sum(0)[solved.any(0)].float().mean()) if solved.any() else 0.0
+    return ScenarioOption(picked, RuleBasedDriver(base.config.sensor_range), working=working), figures
 
 
 class StateOptionLabels:
