@@ -31,6 +31,7 @@ sys.path.insert(0, str(ROOT))
 import torch  # noqa: E402
 
 from sadrl.bench import machine_info  # noqa: E402
+from sadrl.envs.config import HighwayConfig  # noqa: E402
 from sadrl.evaluate import evaluate  # noqa: E402
 from sadrl.evaluation_report import load_policy  # noqa: E402
 from sadrl.experiments import source_commit  # noqa: E402
@@ -175,6 +176,23 @@ SETTINGS = {
     "flat, warm start from the best constant option only (one batch of A2C), neighbour motion": [
         "options.decision_period=0.1", "pretrain.teacher=best-option", "collector.total_frames=2048",
         "env.neighbor_motion=true"],
+    # the shield holds off changes back towards the lane just left for 6 s after a change (where that costs no safety)
+    "flat, warm start from the best constant option with 2 DAgger rounds only (one batch of A2C), no return within 6 s": [
+        "options.decision_period=0.1", "pretrain.teacher=best-option", "pretrain.dagger_rounds=2",
+        "collector.total_frames=2048", "shield.return_hold=6.0"],
+    "flat, warm start from the best constant option with 2 DAgger rounds only (one batch of A2C), no return within 10 s": [
+        "options.decision_period=0.1", "pretrain.teacher=best-option", "pretrain.dagger_rounds=2",
+        "collector.total_frames=2048", "shield.return_hold=10.0"],
+    "defaults, no return within 6 s": ["shield.return_hold=6.0"],
+    # every constant option that reaches the goal in a scenario a right label for its states, not only the first
+    "flat, warm start from any constant option that works with 2 DAgger rounds only (one batch of A2C)": [
+        "options.decision_period=0.1", "pretrain.teacher=best-option", "pretrain.any_option=true",
+        "pretrain.dagger_rounds=2", "collector.total_frames=2048"],
+    # the shield watches a lead of a lane beside that reaches into the ego's lane within 2 s as the own lane's lead
+    "flat, warm start from the best constant option with 2 DAgger rounds only (one batch of A2C), neighbour motion, "
+    "shield watches cut-ins 2 s ahead": [
+        "options.decision_period=0.1", "pretrain.teacher=best-option", "pretrain.dagger_rounds=2",
+        "collector.total_frames=2048", "env.neighbor_motion=true", "shield.cut_in_horizon=2.0"],
     # the shield's speed limit: no accelerating at or above 130 km/h (UN R157's lane-keeping systems)
     "defaults, speed limit 130 km/h": ["shield.max_speed=36.1"],
     "flat, warm start, learning rate 0.0001, speed limit 130 km/h": [
@@ -193,10 +211,13 @@ BASELINES = ("maintain", "random", "random-per-step", "untrained", "rule-based",
              # the constant policies that do best here: always the same option, the shield replacing it
              "change_left/accelerate", "change_left/maintain", "change_right/accelerate", "change_right/maintain",
              # the rule-based driver under the shield that holds it to stopping within sight
-             "rule-based, shield stops within sight", "rule-based, speed limit 130 km/h")
-#: Baselines evaluated under a shield of their own: name -> (policy, shield).
+             "rule-based, shield stops within sight", "rule-based, speed limit 130 km/h",
+             "rule-based, shield watches cut-ins 2 s ahead")
+#: Baselines evaluated under a shield of their own: name -> (policy, shield[, the env's config]).
 BASELINE_SHIELDS = {"rule-based, shield stops within sight": ("rule-based", ShieldConfig(stop_within_sight=True)),
-                    "rule-based, speed limit 130 km/h": ("rule-based", ShieldConfig(max_speed=36.1))}
+                    "rule-based, speed limit 130 km/h": ("rule-based", ShieldConfig(max_speed=36.1)),
+                    "rule-based, shield watches cut-ins 2 s ahead": ("rule-based", ShieldConfig(cut_in_horizon=2.0),
+                                                                     HighwayConfig(neighbor_motion=True))}
 
 
 def test_banks(folders: list[str]) -> dict[str, object]:
@@ -211,11 +232,11 @@ def test_banks(folders: list[str]) -> dict[str, object]:
 
 
 def evaluate_policy(spec: str, banks: dict) -> dict:
-    spec, shield = BASELINE_SHIELDS.get(spec, (spec, None))
+    spec, shield, config = (*BASELINE_SHIELDS.get(spec, (spec, None)), None)[:3]
     out = {}
     for kind, bank in banks.items():
         policy, hierarchical = load_policy(spec, bank)
-        result = evaluate(policy, bank, hierarchical=hierarchical, shield=shield)
+        result = evaluate(policy, bank, hierarchical=hierarchical, shield=shield, config=config)
         out[kind] = {"episodes": result.episodes, "shares": result.shares}
     return out
 

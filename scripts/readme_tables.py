@@ -319,6 +319,27 @@ def learner_table(name: str = "sweep", also: tuple[str, str] | None = None, drop
     return "\n".join(lines)
 
 
+def return_hold_table() -> str:
+    """``scripts/return_hold.py``'s rows: the same policies with the shield's return hold and without."""
+    f = ROOT / "results" / "learner" / "return-hold.json"
+    if not f.exists():
+        return "_No results yet: run `python scripts/return_hold.py`._"
+    data = json.loads(f.read_text())
+    kinds = list(data["rows"][0]["types"])
+    lines = ["| policy | return hold [s] | " + " | ".join(f"{k} ({data['rows'][0]['types'][k]['episodes']})" for k in kinds)
+             + " | collisions, all types |", "|---|---:|" + "---:|" * len(kinds) + "---:|"]
+    for r in data["rows"]:
+        t = r["types"]
+        coll = 100 * sum(t[k]["collision"] * t[k]["episodes"] for k in kinds) / sum(t[k]["episodes"] for k in kinds)
+        lines.append(f"| {r['policy']} | {r['hold']:g} | " + " | ".join(f"{100 * t[k]['goal']:.0f}" for k in kinds)
+                     + f" | {coll:.1f} % |")
+    m = data["machine"]
+    lines += ["", f"G in % on the test sets `{'`, `'.join(data['sets'])}` (scenarios per type in brackets), greedy, "
+              f"each policy with its own weights, options and shield but the return hold; commit "
+              f"{(data['commit'] or '?')[:7]}, {m['cpu']}; command `{data['command']}`."]
+    return "\n".join(lines)
+
+
 def top_speeds_table() -> str:
     """``scripts/top_speeds.py``'s rows: how fast each policy drives on each test type."""
     f = ROOT / "results" / "learner" / "top-speeds.json"
@@ -393,7 +414,7 @@ TABLES = {"learner": lambda: learner_table(drop=("real",), note=BEFORE_RETIMING)
           "learner-algorithms": lambda: learner_table("algorithms", ("current", "defaults")),
           "learner-warm": lambda: learner_table("warm", ("current", "defaults")),
           "learner-shield": lambda: learner_table("shield"), "learner-speeds": top_speeds_table,
-          "learner-failures": failure_modes_table, "learner-constant-options": constant_options_table,
+          "learner-failures": failure_modes_table, "learner-return-hold": return_hold_table, "learner-constant-options": constant_options_table,
           "learner-cutout": lambda: learner_table("cutout", ("shield", "defaults: 1 s, 256x8, following-distance rule")), "real-road": real_road_table, "reactive": reactive_table, "bench-a2c": a2c_bench_table, "bench-env": lambda: bench_table("env"), "default-set": default_set_table,
           "bench-stack": lambda: bench_table("stack"), "baselines": baselines_table, "bench-evaluate": evaluate_table,
           "bench-build": build_table, "bench-bare-loop": bare_loop_table}

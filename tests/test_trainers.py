@@ -383,6 +383,7 @@ def test_gpu_and_sweep_configs_compose_and_pass_the_key_check(name):
     if name == "a2c_dagger":  # the teacher, two DAgger rounds, then one batch of A2C
         assert (built.pretrain.teacher, built.pretrain.dagger_rounds) == ("best-option", 2)
         assert built.collector.total_frames == built.collector.frames_per_batch and built.options.decision_period == 0.1
+        assert built.shield.return_hold == 6.0  # no change back towards the lane just left for 6 s
 
 
 @pytest.mark.slow

@@ -4,13 +4,17 @@
 # the rule-based driver where none does (pretrain.teacher=best-option). The actor and critic are
 # fitted to 200,000 frames of it, then to two DAgger rounds (the clone drives, the teacher labels
 # the states it reaches); A2C then runs one batch. The flat policy decides at every step, as the
-# teacher does. Measured on fresh test sets (README: "The clone of a teacher that knows which
-# option works").
+# teacher does. The shield keeps a change back towards the lane just left from starting for 6 s
+# after a change (where the other options are as safe): without it the clone weaves. Measured on
+# fresh test sets (README: "The clone of a teacher that knows which option works" and "No change
+# back towards the lane just left").
 defaults:
   - a2c
   - _self_
 options:
   decision_period: 0.1
+shield:
+  return_hold: 6.0
 pretrain:
   teacher: best-option
   dagger_rounds: 2
