@@ -184,6 +184,22 @@ SETTINGS = {
         "options.decision_period=0.1", "pretrain.teacher=best-option", "pretrain.dagger_rounds=2",
         "collector.total_frames=2048", "shield.return_hold=10.0"],
     "defaults, no return within 6 s": ["shield.return_hold=6.0"],
+    "flat, warm start from the best constant option with 2 DAgger rounds, learning rate 0.0001, no return within 6 s": [
+        "options.decision_period=0.1", "pretrain.teacher=best-option", "pretrain.dagger_rounds=2", "optim.lr=0.0001",
+        "shield.return_hold=6.0"],
+    "flat, warm start from the best constant option with 2 DAgger rounds, learning rate 0.0001, KL to the clone 0.01, "
+    "no return within 6 s": [
+        "options.decision_period=0.1", "pretrain.teacher=best-option", "pretrain.dagger_rounds=2", "optim.lr=0.0001",
+        "pretrain.kl_coeff=0.01", "shield.return_hold=6.0"],
+    "flat, warm start from the best constant option with 2 DAgger rounds, learning rate 0.0001, 2x10^5 frames, "
+    "no return within 6 s": [
+        "options.decision_period=0.1", "pretrain.teacher=best-option", "pretrain.dagger_rounds=2", "optim.lr=0.0001",
+        "collector.total_frames=2e5", "shield.return_hold=6.0"],
+    "flat, warm start, learning rate 0.0001, no return within 6 s": [
+        "options.decision_period=0.1", "pretrain.teacher=rule-based", "optim.lr=0.0001", "shield.return_hold=6.0"],
+    "flat, warm start from the best constant option with 4 DAgger rounds only (one batch of A2C), no return within 6 s": [
+        "options.decision_period=0.1", "pretrain.teacher=best-option", "pretrain.dagger_rounds=4",
+        "collector.total_frames=2048", "shield.return_hold=6.0"],
     # every constant option that reaches the goal in a scenario a right label for its states, not only the first
     "flat, warm start from any constant option that works with 2 DAgger rounds only (one batch of A2C)": [
         "options.decision_period=0.1", "pretrain.teacher=best-option", "pretrain.any_option=true",

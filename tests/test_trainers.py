@@ -380,9 +380,9 @@ def test_gpu_and_sweep_configs_compose_and_pass_the_key_check(name):
     built = typed(compose_config(name), A2CConfig)  # every key of the A2C schema, every value in range
     if name == "a2c_warm":
         assert built.pretrain.teacher == "rule-based" and built.options.decision_period == 0.1
-    if name == "a2c_dagger":  # the teacher, two DAgger rounds, then one batch of A2C
+    if name == "a2c_dagger":  # the teacher, two DAgger rounds, then 200,000 frames of A2C at a tenth of its rate
         assert (built.pretrain.teacher, built.pretrain.dagger_rounds) == ("best-option", 2)
-        assert built.collector.total_frames == built.collector.frames_per_batch and built.options.decision_period == 0.1
+        assert built.collector.total_frames == 200_000 and built.optim.lr == 0.0001 and built.options.decision_period == 0.1
         assert built.shield.return_hold == 6.0  # no change back towards the lane just left for 6 s
 
 

@@ -3,11 +3,11 @@
 # reaches the goal there (keep the lane, change right, change left; maintaining, then accelerating),
 # the rule-based driver where none does (pretrain.teacher=best-option). The actor and critic are
 # fitted to 200,000 frames of it, then to two DAgger rounds (the clone drives, the teacher labels
-# the states it reaches); A2C then runs one batch. The flat policy decides at every step, as the
-# teacher does. The shield keeps a change back towards the lane just left from starting for 6 s
-# after a change (where the other options are as safe): without it the clone weaves. Measured on
-# fresh test sets (README: "The clone of a teacher that knows which option works" and "No change
-# back towards the lane just left").
+# the states it reaches); A2C then trains from the clone for 200,000 frames at a tenth of its
+# learning rate. The flat policy decides at every step, as the teacher does. The shield keeps a
+# change back towards the lane just left from starting for 6 s after a change (where the other
+# options are as safe): without it the clone weaves. Measured on fresh test sets (README: "The
+# clone of a teacher that knows which option works" and "No change back towards the lane just left").
 defaults:
   - a2c
   - _self_
@@ -18,7 +18,9 @@ shield:
 pretrain:
   teacher: best-option
   dagger_rounds: 2
+optim:
+  lr: 0.0001
 collector:
-  total_frames: 2048
+  total_frames: 200000
 checkpoint:
   path: checkpoints/a2c-dagger.pt

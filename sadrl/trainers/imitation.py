@@ -188,7 +188,8 @@ def teacher_rollout(env, pilot, teacher, frames: int, gamma: float, student=None
             stats["pretrain/relabel_changed"] = float((new != label).float().mean())
         flat.set("label", new)
     if any_option:
-        flat.set("label_set", flat.get("label_set") | torch.nn.functional.one_hot(flat.get("label"), 12).bool())
+        sets = flat.get("label_set")
+        flat.set("label_set", sets | torch.nn.functional.one_hot(flat.get("label"), sets.shape[-1]).bool())
     return flat.select("observation", "action_mask", "label", "return", "finished", *(("label_set",) if any_option else ()))
 
 
