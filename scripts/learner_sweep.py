@@ -229,9 +229,9 @@ BASELINES = ("maintain", "random", "random-per-step", "untrained", "rule-based",
              # the rule-based driver under the shield that holds it to stopping within sight
              "rule-based, shield stops within sight", "rule-based, speed limit 130 km/h",
              "rule-based, shield watches cut-ins 2 s ahead")
-#: Baselines evaluated under a shield of their own: name -> (policy, shield[, the env's config]).
-BASELINE_SHIELDS = {"rule-based, shield stops within sight": ("rule-based", ShieldConfig(stop_within_sight=True)),
-                    "rule-based, speed limit 130 km/h": ("rule-based", ShieldConfig(max_speed=36.1)),
+#: Baselines evaluated under a shield of their own: name -> (policy, shield, the env's config or None).
+BASELINE_SHIELDS = {"rule-based, shield stops within sight": ("rule-based", ShieldConfig(stop_within_sight=True), None),
+                    "rule-based, speed limit 130 km/h": ("rule-based", ShieldConfig(max_speed=36.1), None),
                     "rule-based, shield watches cut-ins 2 s ahead": ("rule-based", ShieldConfig(cut_in_horizon=2.0),
                                                                      HighwayConfig(neighbor_motion=True))}
 
@@ -248,7 +248,7 @@ def test_banks(folders: list[str]) -> dict[str, object]:
 
 
 def evaluate_policy(spec: str, banks: dict) -> dict:
-    spec, shield, config = (*BASELINE_SHIELDS.get(spec, (spec, None)), None)[:3]
+    spec, shield, config = BASELINE_SHIELDS.get(spec, (spec, None, None))
     out = {}
     for kind, bank in banks.items():
         policy, hierarchical = load_policy(spec, bank)

@@ -43,16 +43,18 @@ def main() -> int:
     rows = []
     for item in args.policies:
         label, _, spec = item.rpartition("=")
-        for hold in args.holds:
-            row = {"policy": label or spec, "hold": hold, "types": {}}
-            for kind, bank in banks.items():
-                policy, hierarchical = load_policy(spec, bank)
-                shield = dataclasses.replace(getattr(policy, "shield_config", None) or ShieldConfig(), return_hold=hold)
-                result = evaluate(policy, bank, hierarchical=hierarchical, shield=shield)
+        held = [{"policy": label or spec, "hold": hold, "types": {}} for hold in args.holds]
+        for kind, bank in banks.items():
+            policy, hierarchical = load_policy(spec, bank)  # once per set, then under each hold
+            own = getattr(policy, "shield_config", None) or ShieldConfig()
+            for row in held:
+                result = evaluate(policy, bank, hierarchical=hierarchical,
+                                  shield=dataclasses.replace(own, return_hold=row["hold"]))
                 row["types"][kind] = {"goal": result.shares["goal_reached"], "collision": result.shares["collision"],
                                       "episodes": result.episodes}
+        for row in held:
             rows.append(row)
-            print(f"{row['policy']}, hold {hold:g} s: " + ", ".join(
+            print(f"{row['policy']}, hold {row['hold']:g} s: " + ", ".join(
                 f"{k} {v['goal']:.0%}" for k, v in row["types"].items()), flush=True)
     atomic_write_json(ROOT / args.json, {"machine": machine_info("cpu"), "commit": source_commit(),
                                          "sets": [Path(s).name for s in args.sets], "rows": rows,

@@ -169,8 +169,6 @@ def teacher_rollout(env, pilot, teacher, frames: int, gamma: float, student=None
         td.set("label", safest_allowed(asked, mask.reshape(-1, mask.shape[-1])).reshape(td.shape))
     td.set("return", ret)
     td.set("finished", finished)
-    if any_option:
-        td.set("label_set", _label_sets(td, teacher.working))
     flat = td.exclude("next").reshape(-1)
     decision = flat.get("decision", None)
     if decision is not None:
@@ -188,24 +186,22 @@ def teacher_rollout(env, pilot, teacher, frames: int, gamma: float, student=None
             stats["pretrain/relabel_changed"] = float((new != label).float().mean())
         flat.set("label", new)
     if any_option:
-        sets = flat.get("label_set")
-        flat.set("label_set", sets | torch.nn.functional.one_hot(flat.get("label"), sets.shape[-1]).bool())
+        flat.set("label_set", _label_sets(flat, teacher.working))
     return flat.select("observation", "action_mask", "label", "return", "finished", *(("label_set",) if any_option else ()))
 
 
-def _label_sets(td: TensorDictBase, working: Tensor) -> Tensor:
-    """``td.shape + (12,)`` bool: for each step, the shield's nearest allowed option to every option
-    ``working`` ``(S, 12)`` names for the step's scenario."""
+def _label_sets(flat: TensorDictBase, working: Tensor) -> Tensor:
+    """``(N, 12)`` bool: for each decision of ``flat``, its label and the shield's nearest allowed
+    option to every option ``working`` ``(S, 12)`` names for the decision's scenario."""
     from sadrl.modules.shield import safest_allowed
 
-    mask = td.get("action_mask").reshape(-1, working.shape[-1])
-    works = working.to(mask.device)[td.get(("state", "scenario")).reshape(-1)]  # (N, 12)
-    sets = torch.zeros_like(mask)
-    for k in range(working.shape[-1]):
-        asked = torch.full(mask.shape[:1], k, dtype=torch.long, device=mask.device)
-        to = safest_allowed(asked, mask)
-        sets |= torch.nn.functional.one_hot(to, working.shape[-1]).bool() & works[:, k:k + 1]
-    return sets.reshape(mask.shape if td.ndim == 1 else (*td.shape, working.shape[-1]))
+    mask, label = flat.get("action_mask"), flat.get("label")
+    works = working.to(mask.device)[flat.get(("state", "scenario")).reshape(-1)]  # (N, 12)
+    sets = torch.nn.functional.one_hot(label, mask.shape[-1]).bool()
+    for k in range(mask.shape[-1]):
+        to = safest_allowed(torch.full_like(label, k), mask)
+        sets |= torch.nn.functional.one_hot(to, mask.shape[-1]).bool() & works[:, k:k + 1]
+    return sets
 
 
 def imitate(actor, critic, data: TensorDictBase, epochs: int, minibatch_size: int, lr: float) -> dict:
