@@ -2,9 +2,11 @@
 
 An experiment config names scenario sets (set folders, or sets built deterministically on first
 use under ``$SADRL_DATA/experiments``: synthetic ones, or real-road egos of CommonRoad
-recordings), training runs (an algorithm, seeds and ``key=value`` overrides of its
-trainer config, where ``@SET`` stands for a set's folder), baselines, and the test sets every
-trained policy and baseline is evaluated on. Results go to ``results/experiments/NAME/``:
+recordings), training runs (an algorithm, seeds and ``key=value`` overrides of its trainer
+config, where ``@SET`` stands for a set's folder; the config is the algorithm's from-scratch one,
+:data:`~sadrl.trainers.config.SCRATCH_CONFIGS`, unless the run names another with ``config``),
+baselines, and the test sets every trained policy and baseline is evaluated on. Results go to
+``results/experiments/NAME/``:
 
     results.json       every run: label, algorithm, seed, frames, wall time, the commit it ran
                        on, G and termination shares per evaluation set; the baselines; the machine
@@ -170,6 +172,7 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
     from sadrl.envs.metrics import REASONS
     from sadrl.evaluation_report import load_policy
     from sadrl.trainers.compose import compose_config, config_text
+    from sadrl.trainers.config import SCRATCH_CONFIGS
 
     spec = load_experiment(name)
     extra = list(overrides or [])
@@ -204,7 +207,7 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
             overrides = [_expand(o, folders) for o in [*run.get("overrides", []), *extra]] + [
                 f"seed={seed}", f"logger.name={_slug(label)}", "logger.backend=csv", f"logger.dir={out / 'runs'}",
                 f"checkpoint.path={out / 'checkpoints' / f'{_slug(label)}-seed{seed}.pt'}"]
-            cfg = compose_config(algo, overrides)
+            cfg = compose_config(run.get("config", SCRATCH_CONFIGS[algo]), overrides)  # the paper's: from scratch
             text = config_text(cfg)
             if results["runs"].get(key, {}).get("config") == text:
                 continue  # done before with this config

@@ -3,8 +3,8 @@
     python scripts/bench_a2c.py [--frames 1000000] [--threads 2] [--sb3-frames 20000] [--device cuda]
                                 [--json results/bench/a2c-cpu.json]
 
-Both train on the embedded default set's train split. sadrl: ``python -m sadrl.trainers.a2c`` with
-its defaults and with the settings it had before options ran until they end (:data:`SETTINGS`),
+Both train on the embedded default set's train split. sadrl: ``python -m sadrl.trainers.a2c
+--config-name a2c_scratch`` (A2C from scratch, no warm start) with its defaults and with the settings it had before options ran until they end (:data:`SETTINGS`),
 each as a whole command: wall clock from start to exit with an empty torch compile cache and again
 with the cache the first run left, and the steady-state frames/s over the last 10 updates. SB3: ``A2C("MultiInputPolicy")`` (its defaults: 5 steps per
 update) on 8 gymnasium views ``sadrl/HighwayOptions-v0`` in a ``DummyVecEnv``, the paper's own
@@ -33,7 +33,7 @@ SETTINGS = {
 
 
 def bench_sadrl(label: str, overrides: list[str], frames: int, threads: int, device: str = "cpu") -> dict:
-    """One setting of ``python -m sadrl.trainers.a2c``: wall clock of the whole command, from start to
+    """One setting of ``python -m sadrl.trainers.a2c --config-name a2c_scratch``: wall clock of the whole command, from start to
     exit (a subprocess: imports, set loading, compilation included), with an empty torch compile
     cache (cold) and again with the cache it left (warm, :func:`sadrl.bench.cold_and_warm`), and
     the warm run's steady-state rate over its last 10 updates (read from its CSV log)."""
@@ -43,7 +43,7 @@ def bench_sadrl(label: str, overrides: list[str], frames: int, threads: int, dev
     from sadrl.bench import cold_and_warm
 
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "-m", "sadrl.trainers.a2c", *overrides, f"collector.total_frames={frames}",
+        cmd = [sys.executable, "-m", "sadrl.trainers.a2c", "--config-name", "a2c_scratch", *overrides, f"collector.total_frames={frames}",
                f"threads={threads}", f"device={device}", "logger.backend=csv", f"logger.dir={tmp}/runs", f"eval.interval_frames={10 * frames}",
                f"checkpoint.interval_frames={10 * frames}", f"checkpoint.path={tmp}/a2c.pt", f"hydra.run.dir={tmp}/hydra"]
         wall, warm, _ = cold_and_warm(cmd, ROOT)
@@ -54,9 +54,10 @@ def bench_sadrl(label: str, overrides: list[str], frames: int, threads: int, dev
     if envs is None:
         from sadrl.trainers.compose import compose_config
 
-        envs = int(compose_config("a2c").env.batch_size)
+        envs = int(compose_config("a2c_scratch").env.batch_size)
     return {"stack": f"sadrl A2C, {label}", "envs": envs, "frames": total, "frames_per_s": recent,
-            "wall_s": wall, "wall_warm_s": warm, "command": " ".join(["python -m sadrl.trainers.a2c", *overrides])}
+            "wall_s": wall, "wall_warm_s": warm,
+            "command": " ".join(["python -m sadrl.trainers.a2c --config-name a2c_scratch", *overrides])}
 
 
 def bench_sb3(frames: int, threads: int) -> dict | None:

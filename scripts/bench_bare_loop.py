@@ -2,17 +2,18 @@
 
     python scripts/bench_bare_loop.py [--frames 3e5] [--device cuda] [--json results/bench/bare-loop-cpu.json]
 
-Both run in fresh processes, each timed from start to exit: ``python -m sadrl.trainers.a2c`` at
-its defaults (``collector.total_frames=FRAMES``, no logger, no test evaluation before the end),
-and a bare loop that builds the same env and policy (the trainer's own set-up functions:
-:func:`sadrl.trainers.setup.scenario_banks`, ``train_env``, the option actor, the decision rule,
-the pilot, the shield, ``make_collector``) and then only collects, computes TorchRL's GAE at
-every step and takes one ``A2CLoss`` + Adam step per batch: no decisions, no statistics, no
-logging, no checkpoints. The steady rate is over the batches after the first tenth of the run.
-Each command runs twice with a compile cache of its own (``TORCHINDUCTOR_CACHE_DIR``, empty at
-first): cold (torch compiles everything) and then warm (torch's caches from the cold run), so
-neither profits from the other's compilation. Prints the machine, the commands and the load
-average before and after; not a test.
+Both run in fresh processes, each timed from start to exit: the A2C trainer from scratch
+(``python -m sadrl.trainers.a2c --config-name a2c_scratch``) at its defaults
+(``collector.total_frames=FRAMES``, no logger, no test evaluation before the end), and a bare loop
+that builds the same env and policy (the trainer's own set-up functions:
+:func:`sadrl.trainers.setup.scenario_banks`, ``train_env``, the option actor, the decision rule, the
+pilot, the shield, ``make_collector``) and then only collects, computes TorchRL's GAE at every step
+and takes one ``A2CLoss`` + Adam step per batch: no decisions, no statistics, no logging, no
+checkpoints. The steady rate is over the batches after the first tenth of the run. Each command runs
+twice with a compile cache of its own (``TORCHINDUCTOR_CACHE_DIR``, empty at first): cold (torch
+compiles everything) and then warm (torch's caches from the cold run), so neither profits from the
+other's compilation. Prints the machine, the commands and the load average before and after; not a
+test.
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ def bare(frames: int, device: str = "cpu") -> dict:
     from sadrl.trainers.config import A2CConfig
     from sadrl.trainers.setup import make_collector, scenario_banks, start, train_env
 
-    cfg = typed(compose_config("a2c", [f"collector.total_frames={frames}", "logger.backend=none", f"device={device}"]),
+    cfg = typed(compose_config("a2c_scratch", [f"collector.total_frames={frames}", "logger.backend=none", f"device={device}"]),
                 A2CConfig)
     start(cfg)
     train_bank, _ = scenario_banks(cfg.scenarios)
@@ -105,14 +106,14 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, "-c", "import json, sys; from sadrl.trainers import a2c; "
                "from sadrl.trainers.compose import compose_config; "
-               "log = a2c.main(compose_config('a2c', sys.argv[1:])); "
+               "log = a2c.main(compose_config('a2c_scratch', sys.argv[1:])); "
                "print(json.dumps({k: float(v) for k, v in log.items() if k.startswith(('time/', 'frames'))}))",
                f"collector.total_frames={frames}", f"device={args.device}", "logger.backend=none",
                f"eval.interval_frames={frames}",
                f"checkpoint.interval_frames={frames}", f"checkpoint.path={tmp}/a2c.pt"]
         cold, warm, out = cold_and_warm(cmd, ROOT, env)
     last = json.loads(out.strip().splitlines()[-1])
-    trainer = {"command": f"sadrl.trainers.a2c.main collector.total_frames={frames} logger.backend=none "
+    trainer = {"command": f"sadrl.trainers.a2c.main (a2c_scratch) collector.total_frames={frames} logger.backend=none "
                           f"eval.interval_frames={frames}", "wall_s": cold, "wall_warm_s": warm,
                "frames": int(last["frames"]), "steady_frames_per_s": last["time/frames_per_s_recent"]}
     print(f"trainer: {trainer['frames']:,} frames, {cold:.1f} s start to exit cold, {warm:.1f} s warm, "

@@ -47,6 +47,7 @@ def training(folder: Path) -> dict[str, dict[str, float]]:
     """Last losses and actor checksum of 1280 frames of each trainer (seed 5, random traffic)."""
     from sadrl.trainers.checkpoints import load_checkpoint
     from sadrl.trainers.compose import compose_config
+    from sadrl.trainers.config import SCRATCH_CONFIGS
 
     out = {}
     for algo in TRAINERS:
@@ -55,7 +56,7 @@ def training(folder: Path) -> dict[str, dict[str, float]]:
                      "checkpoint.interval_frames=1280", f"checkpoint.path={folder}/{algo}.pt", "logger.backend=none"]
         if algo in ("dqn", "qrdqn"):
             overrides += ["buffer.learn_start=320", "buffer.batch_size=64", "loss.updates_per_batch=2"]
-        last = train(compose_config(algo, overrides), algo)
+        last = train(compose_config(SCRATCH_CONFIGS[algo], overrides), algo)
         state = load_checkpoint(folder / f"{algo}.pt")
         actor = state["actor"] if "actor" in state else state["qnet"]
         row = {k: float(last[k]) for k in LOSSES if k in last}

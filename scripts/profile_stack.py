@@ -8,8 +8,8 @@ size: each part's own time per step, measured by timers around it (``perf_counte
 rest of the step (TorchRL's ``rollout``/``step`` machinery: spec checks, tensordict copies,
 ``step_mdp``) as the difference to the rollout's wall time.
 
-Part 2, ``python -m sadrl.trainers.a2c`` with its defaults for ``--frames`` frames, under cProfile
-in this process: the cumulative time of the trainer's phases (imports and set loading, building
+Part 2, ``python -m sadrl.trainers.a2c --config-name a2c_scratch`` (A2C from scratch) with its
+defaults for ``--frames`` frames, under cProfile in this process: the cumulative time of the trainer's phases (imports and set loading, building
 and compiling, collecting, the advantages, the loss and its backward pass, the optimiser, the
 test evaluations), each a named function of the code.
 
@@ -109,7 +109,7 @@ def profile_a2c(frames: int) -> dict:
     from sadrl.trainers import a2c
     from sadrl.trainers.compose import compose_config
 
-    cfg = compose_config("a2c", [f"collector.total_frames={frames}", "logger.backend=none",
+    cfg = compose_config("a2c_scratch", [f"collector.total_frames={frames}", "logger.backend=none",
                                  "checkpoint.path=/tmp/sadrl-profile-a2c.pt"])
     prof = cProfile.Profile()
     t0 = time.perf_counter()

@@ -99,7 +99,7 @@ def bare_loop_table() -> str:
     lines = ["| what | frames | wall, start to exit: cold compile cache | warm | steady frames/s (warm run) |",
              "|---|---:|---:|---:|---:|"]
     for name, label in (("bare", "bare TorchRL loop: Collector, GAE at every step, A2CLoss, Adam"),
-                        ("trainer", "`sadrl.trainers.a2c` at its defaults (no logger)")):
+                        ("trainer", "`sadrl.trainers.a2c`, A2C from scratch (`a2c_scratch`) at its defaults (no logger)")):
         r = data[name]
         warm = f"{r['wall_warm_s']:.0f} s" if "wall_warm_s" in r else "–"
         lines.append(f"| {label} | {r['frames']:,} | {r['wall_s']:.0f} s | {warm} | {r['steady_frames_per_s']:,.0f} |")
@@ -261,8 +261,9 @@ def a2c_bench_table() -> str:
     lines.append(f"Measured on: {m['cpu']}, {m['cores']} cores, {m['threads']} threads, torch {m['torch']}. "
                  "Command: `python scripts/bench_a2c.py --json results/bench/a2c-cpu.json` (a commit's code: the "
                  "same script in a checkout of it). sadrl's steady rate is over its last 10 "
-                 "updates (of the warm run where there is one); its wall clock is the whole `python -m sadrl.trainers.a2c` command (imports, set "
-                 "loading, compilation, the test evaluations), first with an empty torch compile cache, then "
+                 "updates (of the warm run where there is one); its wall clock is the whole `python -m sadrl.trainers.a2c` command of A2C "
+                 "from scratch (`--config-name a2c_scratch`, which the command ran without the name before its default "
+                 "became the warm start; imports, set loading, compilation, the test evaluations), first with an empty torch compile cache, then "
                  "with the cache the first run left.")
     return "\n".join(lines)
 
@@ -300,6 +301,8 @@ def learner_table(name: str = "sweep", also: tuple[str, str] | None = None, drop
                 / sum(r["test"][k]["episodes"] for k in kinds) for r in runs]
         steps = sum(r["optimiser_steps"] for r in runs) / len(runs)
         wall = sum(r["wall_s"] for r in runs) / len(runs)
+        if label.startswith("defaults"):  # A2C from scratch (a2c_scratch) at its defaults
+            label = "from scratch, " + label
         name = label if runs[0].get("trainer", "a2c") != "a2c" else f"A2C, {label}"
         lines.append(f"| {name} | {len(runs)} | " + " | ".join(cells)
                      + f" | {sum(coll) / len(coll):.1f} % | {steps:,.0f} | {wall:.0f} |")

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Training curves on the embedded default set: A2C with 3 seeds (600k frames each) and DQN with one
+# Training curves on the embedded default set: A2C from scratch (a2c_scratch) with 3 seeds (600k frames each) and DQN with one
 # seed (300k frames), logged as CSV under results/training/runs, then drawn by `sadrl plot`.
 #   bash scripts/training_curves.sh      (about 15 minutes on 2 cores)
 set -euo pipefail
@@ -8,7 +8,7 @@ out=results/training
 rm -rf "$out/runs" && mkdir -p "$out"
 common=(logger.backend=csv "logger.dir=$out/runs" threads=2 eval.interval_frames=300000)
 for seed in 0 1 2; do
-  python -m sadrl.trainers.a2c seed=$seed collector.total_frames=600000 "${common[@]}" \
+  python -m sadrl.trainers.a2c --config-name a2c_scratch seed=$seed collector.total_frames=600000 "${common[@]}" \
     checkpoint.path=/tmp/sadrl-curves/a2c-$seed.pt hydra.run.dir=/tmp/sadrl-curves/hydra-a2c-$seed
 done
 python -m sadrl.trainers.dqn seed=0 collector.total_frames=300000 "${common[@]}" \

@@ -11,7 +11,7 @@ from sadrl.trainers.config import A2CConfig
 
 
 def env_config(*overrides) -> HighwayConfig:
-    return typed(compose_config("a2c", list(overrides)), A2CConfig).env
+    return typed(compose_config("a2c_scratch", list(overrides)), A2CConfig).env
 
 
 def test_the_schema_holds_the_defaults():

@@ -186,7 +186,7 @@ def _cfg_with_kl():
     from sadrl.trainers.compose import typed
     from sadrl.trainers.config import A2CConfig
 
-    return typed(compose_config("a2c", ["pretrain.teacher=rule-based", "pretrain.kl_coeff=1"]), A2CConfig)
+    return typed(compose_config("a2c_scratch", ["pretrain.teacher=rule-based", "pretrain.kl_coeff=1"]), A2CConfig)
 
 
 @pytest.mark.slow
@@ -234,13 +234,14 @@ def _env_and_teacher_data():
     (["pretrain.teacher=rule-based", "pretrain.kl_coeff=-1"], "kl_coeff must be >= 0"),
     (["pretrain.teacher=best-option-from-state", "pretrain.label_share=0"], "label_share must be in"),
     (["pretrain.teacher=rule-based", "pretrain.any_option=true"], "any_option needs teacher best-option"),
+    (["pretrain.teacher=best-option", "scenarios.source=stream"], "needs a fixed one, not scenarios.source=stream"),
 ])
 def test_bad_warm_start_settings_stop_before_training(tmp_path, overrides, message):
     from sadrl.trainers.compose import typed
     from sadrl.trainers.config import A2CConfig
 
     with pytest.raises(ValueError, match=message):
-        typed(compose_config("a2c", overrides), A2CConfig)
+        typed(compose_config("a2c_scratch", overrides), A2CConfig)
 
 
 def test_in_dagger_each_state_is_labelled_with_every_option_that_works_in_its_scenario():

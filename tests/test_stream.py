@@ -17,6 +17,7 @@ from sadrl.scenarios.synthetic import TYPES, generate
 from sadrl.trainers.a2c import main as train
 from sadrl.trainers.checkpoints import load_checkpoint
 from sadrl.trainers.compose import compose_config
+from sadrl.trainers.config import SCRATCH_CONFIGS
 
 
 def fields(bank: ScenarioBank) -> dict:
@@ -82,7 +83,7 @@ def test_a_refilled_row_steps_like_an_env_built_on_the_scenario():
 
 
 def config(tmp_path, *overrides, name="a2c"):
-    return compose_config(name, [
+    return compose_config(SCRATCH_CONFIGS[name], [
         "scenarios.source=stream", "scenarios.test_source=random", "scenarios.stream_workers=0",
         "env.batch_size=4", "env.compile=false", "collector.frames_per_batch=160", "eval.interval_frames=640",
         "checkpoint.interval_frames=640", f"checkpoint.path={tmp_path}/a2c.pt", f"logger.dir={tmp_path}/runs",
@@ -142,7 +143,7 @@ def test_a_resumed_run_continues_the_stream(tmp_path):
     ("scenarios.test_source=/nonexistent/set", "/nonexistent/set is not a scenario set folder"),
 ])
 def test_bad_stream_settings_end_with_one_line(tmp_path, override, message):
-    proc = subprocess.run([sys.executable, "-m", "sadrl.trainers.a2c", "scenarios.source=stream", override,
+    proc = subprocess.run([sys.executable, "-m", "sadrl.trainers.a2c", "scenarios.source=stream", "pretrain.teacher=none", override,
                            "logger.backend=none", f"checkpoint.path={tmp_path}/x.pt"],
                           capture_output=True, text=True, cwd=tmp_path, timeout=120)
     assert proc.returncode != 0 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr

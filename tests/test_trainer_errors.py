@@ -19,7 +19,8 @@ def check_values(cfg):
     return typed(cfg, OmegaConf.get_type(cfg))
 
 PROG = "sadrl.trainers.a2c"
-TINY = ["scenarios.source=random", "env.batch_size=16", "env.compile=false", "collector.frames_per_batch=320",
+TINY = ["scenarios.source=random", "pretrain.teacher=none", "env.batch_size=16", "env.compile=false",
+        "collector.frames_per_batch=320",
         "collector.total_frames=320", "logger.backend=none"]
 
 

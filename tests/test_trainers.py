@@ -7,11 +7,12 @@ import torch
 
 from sadrl.trainers.checkpoints import CheckpointError, load_checkpoint, save_checkpoint
 from sadrl.trainers.compose import compose_config
-from sadrl.trainers.config import CONFIGS
+from sadrl.trainers.config import CONFIGS, SCRATCH_CONFIGS
 
 
 def config(tmp_path, *overrides, name="a2c"):
-    return compose_config(name, [
+    """The from-scratch config of trainer ``name`` (no warm start), small enough for a test."""
+    return compose_config(SCRATCH_CONFIGS[name], [
         "scenarios.source=random", "env.batch_size=16", "env.compile=false", "collector.frames_per_batch=320",
         "eval.interval_frames=640", "checkpoint.interval_frames=640", f"checkpoint.path={tmp_path}/a2c.pt",
         f"logger.dir={tmp_path}/runs", *overrides])
@@ -365,7 +366,7 @@ def test_a2c_learns_a_type_a_scenario_that_maintain_fails(tmp_path):
     assert last["train/share_goal_reached"] > 0.1  # the sampling policy gets there too, more and more often
 
 
-@pytest.mark.parametrize("name", ["a2c_gpu", "a2c_sweep_local", "a2c_sweep_slurm", "a2c_warm", "a2c_dagger"])
+@pytest.mark.parametrize("name", ["a2c", "a2c_scratch", "a2c_gpu", "a2c_sweep_local", "a2c_sweep_slurm", "a2c_warm"])
 def test_gpu_and_sweep_configs_compose_and_pass_the_key_check(name):
     from hydra import compose, initialize_config_dir
 
@@ -375,15 +376,18 @@ def test_gpu_and_sweep_configs_compose_and_pass_the_key_check(name):
     with initialize_config_dir(config_dir=str(CONFIGS), version_base="1.3"):
         cfg = compose(name, return_hydra_config=True)
     launcher = cfg.hydra.launcher._target_
-    assert {"a2c_gpu": "BasicLauncher", "a2c_sweep_local": "JoblibLauncher", "a2c_sweep_slurm": "SlurmLauncher",
-            "a2c_warm": "BasicLauncher", "a2c_dagger": "BasicLauncher"}[name] in launcher
+    assert {"a2c_sweep_local": "JoblibLauncher", "a2c_sweep_slurm": "SlurmLauncher"}.get(name, "BasicLauncher") in launcher
     built = typed(compose_config(name), A2CConfig)  # every key of the A2C schema, every value in range
     if name == "a2c_warm":
         assert built.pretrain.teacher == "rule-based" and built.options.decision_period == 0.1
-    if name == "a2c_dagger":  # the teacher, two DAgger rounds, then 200,000 frames of A2C at a tenth of its rate
+    if name in ("a2c", "a2c_sweep_local"):  # the teacher, two DAgger rounds, then 200,000 frames of A2C at 0.0001
         assert (built.pretrain.teacher, built.pretrain.dagger_rounds) == ("best-option", 2)
-        assert built.collector.total_frames == 200_000 and built.optim.lr == 0.0001 and built.options.decision_period == 0.1
+        assert built.collector.total_frames == 200_000 and built.optim.lr == 0.0001
+        assert built.options.decision_period == 0.1
         assert built.shield.return_hold == 6.0  # no change back towards the lane just left for 6 s
+    if name in ("a2c_scratch", "a2c_gpu", "a2c_sweep_slurm"):  # A2C from scratch at option level, as the paper trains
+        assert built.pretrain.teacher == "none" and built.shield.return_hold == 0.0
+        assert built.options.decision_period > 0.1 and built.optim.lr == 0.0007
 
 
 @pytest.mark.slow
@@ -392,7 +396,7 @@ def test_a_local_seed_sweep_runs_each_seed(tmp_path):
     import sys
 
     args = [sys.executable, "-m", "sadrl.trainers.a2c", "--multirun", "--config-name", "a2c_sweep_local", "seed=0,1",
-            "scenarios.source=random", "env.batch_size=16", "env.compile=false", "collector.frames_per_batch=320",
+            "scenarios.source=random", "pretrain.teacher=none", "env.batch_size=16", "env.compile=false", "collector.frames_per_batch=320",
             "collector.total_frames=320", "logger.backend=none", f"checkpoint.path={tmp_path}/a2c-seed${{seed}}.pt",
             f"hydra.sweep.dir={tmp_path}/sweep"]
     done = subprocess.run(args, capture_output=True, text=True, timeout=600)
@@ -412,7 +416,7 @@ def test_a_multirun_makes_one_wandb_run_and_one_checkpoint_folder_per_job(tmp_pa
         "PYTHONPATH", "")])}
     env.pop("WANDB_API_KEY", None)
     args = [sys.executable, "-m", "sadrl.trainers.a2c", "--multirun", "seed=0,1", "scenarios.source=random",
-            "env.batch_size=16", "env.compile=false", "collector.frames_per_batch=320", "collector.total_frames=320",
+            "pretrain.teacher=none", "env.batch_size=16", "env.compile=false", "collector.frames_per_batch=320", "collector.total_frames=320",
             "logger.video=false", f"hydra.sweep.dir={tmp_path}/sweep"]
     done = subprocess.run(args, capture_output=True, text=True, timeout=600, cwd=tmp_path, env=env)
     assert done.returncode == 0, done.stderr[-2000:]

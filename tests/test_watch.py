@@ -68,7 +68,7 @@ def test_sadrl_watch_writes_a_video_for_a_baseline_and_a_checkpoint(tmp_path, ca
     assert "scenario 0:" in out and "scenario 1:" in out
     with Image.open(tmp_path / "rule.gif") as im:
         assert im.n_frames > 10 and im.size == (960, 2 * FrameStyle().height)
-    a2c.main(compose_config("a2c", [f"scenarios.source={tmp_path / 'set'}", "env.batch_size=4", "env.compile=false",
+    a2c.main(compose_config("a2c_scratch", [f"scenarios.source={tmp_path / 'set'}", "env.batch_size=4", "env.compile=false",
                                     "collector.frames_per_batch=64", "collector.total_frames=64",
                                     "logger.backend=none", f"checkpoint.path={tmp_path}/a2c.pt"]))
     assert main(["watch", str(tmp_path / "a2c.pt"), "--set", str(tmp_path / "set"), "--scenario", "1",

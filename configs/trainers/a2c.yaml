@@ -1,19 +1,28 @@
-# python -m sadrl.trainers.a2c [key=value ...]  (Hydra; e.g. collector.total_frames=1e6 logger.backend=csv)
-# A2C's choices; every other key and its default is in the schema, sadrl.trainers.config.A2CConfig
-# (`python -m sadrl.trainers.a2c --help` lists them all).
+# python -m sadrl.trainers.a2c [key=value ...]  (Hydra; e.g. seed=3 collector.total_frames=4e5)
+# The default run: A2C from a clone of the best-option teacher (`--config-name a2c_scratch`: A2C from
+# scratch, the paper's; every key and its default: `--help`, sadrl.trainers.config.A2CConfig).
+# In each training scenario the teacher asks, at every step, for the first constant option that
+# reaches the goal there (keep the lane, change right, change left; maintaining, then accelerating),
+# the rule-based driver where none does (pretrain.teacher=best-option). The actor and critic are
+# fitted to 200,000 frames of it, then to two DAgger rounds (the clone drives, the teacher labels
+# the states it reaches); A2C then trains from the clone for 200,000 frames at a tenth of its
+# learning rate. The flat policy decides at every step, as the teacher does. The shield keeps a
+# change back towards the lane just left from starting for 6 s after a change (where the other
+# options are as safe): without it the clone weaves. Measured on fresh test sets (README: "The
+# clone of a teacher that knows which option works" and "No change back towards the lane just left").
 defaults:
-  - a2c_schema
-  - override hydra/help: trainer
+  - a2c_scratch
   - _self_
-loss:
-  gamma: 0.99
-  gae_lambda: 0.95
-  entropy_coeff: 0.01
-  critic_coeff: 0.5
-  critic_steps: decisions # decisions: the critic learns at decision steps like the actor | all: at every step
-  normalize_advantage: false # true: each batch's advantages scaled to mean 0, std 1 before the policy gradient
+options:
+  decision_period: 0.1
+shield:
+  return_hold: 6.0
+pretrain:
+  teacher: best-option
+  dagger_rounds: 2
 optim:
-  lr: 0.0007
-  max_grad_norm: 0.5
+  lr: 0.0001
+collector:
+  total_frames: 200000
 checkpoint:
   path: checkpoints/a2c.pt

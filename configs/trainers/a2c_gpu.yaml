@@ -2,7 +2,7 @@
 # The simulator, pilot and shield batch on the device; larger batches keep it busy. 16 384
 # sub-envs x 16 steps per update; the paper's 1M frames take a few updates, so 20M is the default.
 defaults:
-  - a2c
+  - a2c_scratch
   - _self_
 device: cuda
 threads: 4

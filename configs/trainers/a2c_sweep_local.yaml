@@ -1,6 +1,6 @@
 # Seed sweeps on one machine, seeds side by side in processes (needs `pip install hydra-joblib-launcher`):
 #   python -m sadrl.trainers.a2c --multirun --config-name a2c_sweep_local seed=0,1,2,3
-# Without the plugin, `--multirun seed=0,1,2,3` with the plain a2c config runs the seeds one after another.
+# Without the plugin, `--multirun seed=0,1,2,3` with the default config runs the seeds one after another.
 defaults:
   - a2c
   - override hydra/launcher: joblib

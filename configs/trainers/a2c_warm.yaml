@@ -4,7 +4,7 @@
 # at a seventh of the default learning rate. Measured on fresh test sets (README: "A warm start
 # from the rule-based driver"): above the rule-based driver on type A, below it on cut-out.
 defaults:
-  - a2c
+  - a2c_scratch
   - _self_
 options:
   decision_period: 0.1
