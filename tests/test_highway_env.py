@@ -341,6 +341,7 @@ def test_reward_weights_and_shaping_from_config():
 def test_compiled_step_matches_eager(traffic):
     """torch.compile (what the benchmark uses) changes speed, not results, and compiles the step
     once: a rollout with partial resets never fails the compiled step's guards."""
+    torch._dynamo.reset()  # what tests before compiled at other batch sizes is not this env's recompilation
     eager = HighwayEnv(traffic, batch_size=6, seed=2)
     compiled = HighwayEnv(traffic, batch_size=6, seed=2, config=HighwayConfig(compile=True))
     torch.manual_seed(0)

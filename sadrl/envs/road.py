@@ -19,8 +19,8 @@ from torch import Tensor
 from sadrl.envs.bank import ScenarioBank
 from sadrl.envs.geometry import project_to_segments, wrap_angle
 
-__all__ = ["Road", "LaneProjection", "project_onto_lanes", "offsets_on_lanes", "nearest_segments", "project_points",
-           "track_lane_coordinates", "tracking_window", "cached_lane_coordinates", "bank_lane_coordinates",
+__all__ = ["Road", "LaneProjection", "LANE_SEAM", "project_onto_lanes", "offsets_on_lanes", "nearest_segments",
+           "project_points", "track_lane_coordinates", "tracking_window", "cached_lane_coordinates", "bank_lane_coordinates",
            "remember_lane_coordinates"]
 
 # Columns of Road.segments.
@@ -165,7 +165,12 @@ def project_onto_lanes(road: Road, scenario: Tensor, px: Tensor, py: Tensor, can
     )
 
 
-def offsets_on_lanes(centre: LaneProjection, lane_length: Tensor, ox: Tensor, oy: Tensor) -> Tensor:
+#: Gaps narrower than this between two lanes count as road [m] (:func:`offsets_on_lanes`).
+LANE_SEAM = 0.2
+
+
+def offsets_on_lanes(centre: LaneProjection, lane_length: Tensor, ox: Tensor, oy: Tensor,
+                     seam: float = LANE_SEAM) -> Tensor:
     """Whether points near a projected point lie within each lane, in its lane frame.
 
     Each point ``centre + (ox, oy)`` is placed in the frame of the centre's closest segment
@@ -177,10 +182,19 @@ def offsets_on_lanes(centre: LaneProjection, lane_length: Tensor, ox: Tensor, oy
     at ``R = 800`` m). This avoids a second windowed search per corner, the largest cost of
     a step otherwise.
 
+    The width is the one at the centre's projection, not at the point's: on recorded lanes,
+    whose widths vary by tenths of a metre within metres, two adjacent lanes then leave seams of
+    a few centimetres between them where they share a boundary. A point counts as within a lane
+    also where it lies, between the lane's ends, within ``seam`` of the lane's sides and of
+    another lane's as well (it is between two lanes, not beyond the road's edge): gaps up to
+    ``seam`` between two lanes side by side are road, the road's outer edges and the lanes'
+    ends stay exact.
+
     Args:
         centre: projection of the reference points, fields ``(B, 1, L)``.
         lane_length: ``(B, L)`` total length of each lane [m].
         ox, oy: ``(B, Q)`` offsets of the points from the reference point [m].
+        seam: the widest gap between two lanes that counts as road [m] (0: none).
 
     Returns:
         ``(B, Q, L)`` bool.
@@ -190,7 +204,11 @@ def offsets_on_lanes(centre: LaneProjection, lane_length: Tensor, ox: Tensor, oy
     s = centre.s_line + o_x * ux + o_y * uy
     d = centre.lateral + ux * o_y - uy * o_x
     length = lane_length[:, None, :]
-    return (d.abs() <= centre.half_width) & (s >= 0) & (s <= length) & (length > 0)
+    within = (d.abs() <= centre.half_width) & (s >= 0) & (s <= length) & (length > 0)
+    if seam <= 0:
+        return within
+    near = (d.abs() <= centre.half_width + seam) & (s >= 0) & (s <= length) & (length > 0)
+    return within | (near & (near.sum(-1, keepdim=True) >= 2))
 
 
 def nearest_segments(road: Road, scenario: Tensor, px: Tensor, py: Tensor, window: int = 2) -> Tensor:
