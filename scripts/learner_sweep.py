@@ -61,8 +61,17 @@ SETTINGS = {
     "flat, 256x8, entropy 0.001": ["options.decision_period=0.1", "env.batch_size=256",
                                    "collector.frames_per_batch=2048", "loss.entropy_coeff=0.001"],
     "defaults": [],
-    # python -m sadrl.trainers.a2c as it is: the clone of the best-option teacher, then A2C (configs/trainers/a2c.yaml)
+    # python -m sadrl.trainers.a2c as it is: the clone of the best-option teacher, then A2C, the return
+    # hold and the cut-in rule (configs/trainers/a2c.yaml)
     "the default run": ["config=a2c"],
+    "flat, warm start from the best constant option with 2 DAgger rounds, learning rate 0.0001, 2x10^5 frames, "
+    "no return within 6 s, neighbour motion, shield watches cut-ins 2 s ahead": [
+        "options.decision_period=0.1", "pretrain.teacher=best-option", "pretrain.dagger_rounds=2", "optim.lr=0.0001",
+        "collector.total_frames=2e5", "shield.return_hold=6.0", "env.neighbor_motion=true", "shield.cut_in_horizon=2.0"],
+    "flat, warm start from the best constant option with 2 DAgger rounds, learning rate 0.0001, KL to the clone 0.01, "
+    "4x10^5 frames, no return within 6 s": [
+        "options.decision_period=0.1", "pretrain.teacher=best-option", "pretrain.dagger_rounds=2", "optim.lr=0.0001",
+        "pretrain.kl_coeff=0.01", "collector.total_frames=4e5", "shield.return_hold=6.0"],
     "defaults, 3x10^6 frames": ["collector.total_frames=3e6"],
     "defaults, shield without the following-distance rule": ["shield.lead_decel=0"],
     "defaults, gamma 0.995": ["loss.gamma=0.995"],

@@ -385,8 +385,9 @@ def test_gpu_and_sweep_configs_compose_and_pass_the_key_check(name):
         assert built.collector.total_frames == 200_000 and built.optim.lr == 0.0001
         assert built.options.decision_period == 0.1
         assert built.shield.return_hold == 6.0  # no change back towards the lane just left for 6 s
+        assert built.shield.cut_in_horizon == 2.0 and built.env.neighbor_motion  # cut-ins watched 2 s ahead
     if name in ("a2c_scratch", "a2c_gpu", "a2c_sweep_slurm"):  # A2C from scratch at option level, as the paper trains
-        assert built.pretrain.teacher == "none" and built.shield.return_hold == 0.0
+        assert built.pretrain.teacher == "none" and built.shield.return_hold == 0.0 == built.shield.cut_in_horizon
         assert built.options.decision_period > 0.1 and built.optim.lr == 0.0007
 
 

@@ -8,15 +8,19 @@
 # the states it reaches); A2C then trains from the clone for 200,000 frames at a tenth of its
 # learning rate. The flat policy decides at every step, as the teacher does. The shield keeps a
 # change back towards the lane just left from starting for 6 s after a change (where the other
-# options are as safe): without it the clone weaves. Measured on fresh test sets (README: "The
-# clone of a teacher that knows which option works" and "No change back towards the lane just left").
+# options are as safe): without it the clone weaves; and it watches a lead beside that moves into
+# the ego's lane within 2 s as the own lane's lead, from each neighbour's observed lateral speed.
+# Measured on fresh test sets (README: "The default run").
 defaults:
   - a2c_scratch
   - _self_
 options:
   decision_period: 0.1
+env:
+  neighbor_motion: true
 shield:
   return_hold: 6.0
+  cut_in_horizon: 2.0
 pretrain:
   teacher: best-option
   dagger_rounds: 2
