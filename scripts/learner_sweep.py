@@ -64,6 +64,8 @@ SETTINGS = {
     # python -m sadrl.trainers.a2c as it is: the clone of the best-option teacher, then A2C, the return
     # hold and the cut-in rule (configs/trainers/a2c.yaml)
     "the default run": ["config=a2c"],
+    # the same, the teacher the rule-based driver in the training scenarios it solves
+    "the default run, the rule-based driver where it solves": ["config=a2c", "pretrain.teacher=rule-based+best-option"],
     "flat, warm start from the best constant option with 2 DAgger rounds, learning rate 0.0001, 2x10^5 frames, "
     "no return within 6 s, neighbour motion, shield watches cut-ins 2 s ahead": [
         "options.decision_period=0.1", "pretrain.teacher=best-option", "pretrain.dagger_rounds=2", "optim.lr=0.0001",

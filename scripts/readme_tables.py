@@ -406,6 +406,54 @@ BEFORE_RETIMING = (" Measured before the real-road egos were read at their recor
                    " is left out (see the table of the following-distance rule for real-road egos); the shield"
                    " had no following-distance rule then.")
 
+def default_run_table() -> str:
+    """The default run's seeds (rows "the default run" of results/learner/warm.json) beside the
+    rule-based driver, random and the paper's best policy and random (configs/experiments/generalisation.yaml)."""
+    import yaml
+
+    data = json.loads((ROOT / "results" / "learner" / "warm.json").read_text())
+    runs = [r for r in data["runs"] if r["setting"] == "the default run"]
+    if not runs:
+        return "_No results yet: run `python scripts/learner_sweep.py ... --only \"the default run\"`._"
+    kinds = ["A", "B", "cutout", "real"]
+
+    def collisions(test: dict) -> float:
+        return 100 * sum(test[k]["shares"]["collision"] * test[k]["episodes"] for k in kinds) / sum(
+            test[k]["episodes"] for k in kinds)
+
+    lines = ["| policy | A | B | cut-out | real-road recordings | collisions, all types |", "|---|---:|---:|---:|---:|---:|"]
+    cells = []
+    for k in kinds:
+        g = [100 * r["test"][k]["shares"]["goal_reached"] for r in runs]
+        cells.append(f"{sum(g) / len(g):.1f} ({min(g):.0f}–{max(g):.0f})")
+    coll = [collisions(r["test"]) for r in runs]
+    lines.append(f"| the default run, {len(runs)} seeds: mean (lowest–highest) | " + " | ".join(cells)
+                 + f" | {sum(coll) / len(coll):.2f} % |")
+    for name in ("rule-based", "random"):
+        b = data["baselines"][name]
+        lines.append(f"| {name} | " + " | ".join(f"{100 * b[k]['shares']['goal_reached']:.0f}" for k in kinds)
+                     + f" | {collisions(b):.1f} % |")
+    paper = yaml.safe_load((ROOT / "configs" / "experiments" / "generalisation.yaml").read_text())["paper"]
+    for label, row in (("the paper's best policy (WES + real-road)", paper["WES + real-road"]),
+                       ("the paper's random", paper["random"])):
+        lines.append(f"| {label} | " + " | ".join(f"{v:g}" for v in row.values()) + " | |")
+    commits = sorted({r["commit"] for r in runs})
+    walls = [r["wall_s"] for r in runs]
+    lines += ["", f"G in % on the test sets `{'`, `'.join(Path(s).name for s in data['sets'])}` (100 per type, the "
+              f"paper's real-road column from highD); each run `{runs[0]['command'].split(' seed=')[0]} seed=K` on "
+              f"commit {', '.join(c[:7] for c in commits)}, {min(walls):.0f} to {max(walls):.0f} s from start to exit "
+              f"(two runs sharing the machine); {data['machine']['cpu']}; command `python scripts/learner_sweep.py "
+              f"--only \"the default run\"` and `python scripts/readme_tables.py`."]
+    return "\n".join(lines)
+
+
+#: The rows of the warm table run before gaps between adjacent lanes counted as road.
+BEFORE_SEAMS = (" The rows above \"the default run\" ran before gaps of up to 0.2 m between two lanes"
+                " side by side counted as road: a lane change across such a seam of a recorded road ended off"
+                " the road, so their real column is up to 4 points below what the same policy scores now"
+                " (two clones measured both ways: 91 -> 95 and 89 -> 91 %); the synthetic columns do not"
+                " change (their lanes leave no gaps). The baselines are measured on the current code.")
+
 
 TABLES = {"learner": lambda: learner_table(drop=("real",), note=BEFORE_RETIMING),
           "learner-scenarios": lambda: learner_table("scenarios", ("sweep", "1 s, 256x8"), drop=("real",),
@@ -415,7 +463,8 @@ TABLES = {"learner": lambda: learner_table(drop=("real",), note=BEFORE_RETIMING)
           "learner-scale": lambda: learner_table("scale", ("current", "defaults")),
           "learner-discount": lambda: learner_table("discount", ("current", "defaults")),
           "learner-algorithms": lambda: learner_table("algorithms", ("current", "defaults")),
-          "learner-warm": lambda: learner_table("warm", ("current", "defaults")),
+          "learner-default-run": default_run_table,
+          "learner-warm": lambda: learner_table("warm", ("current", "defaults"), note=BEFORE_SEAMS),
           "learner-shield": lambda: learner_table("shield"), "learner-speeds": top_speeds_table,
           "learner-failures": failure_modes_table, "learner-return-hold": return_hold_table, "learner-constant-options": constant_options_table,
           "learner-cutout": lambda: learner_table("cutout", ("shield", "defaults: 1 s, 256x8, following-distance rule")), "real-road": real_road_table, "reactive": reactive_table, "bench-a2c": a2c_bench_table, "bench-env": lambda: bench_table("env"), "default-set": default_set_table,
