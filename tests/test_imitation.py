@@ -224,6 +224,27 @@ def _env_and_teacher_data():
     return env, teacher_rollout(env, pilot, RuleBasedDriver(), 800, 0.99)
 
 
+def test_the_warm_start_moves_a_progress_bar_through_its_steps(monkeypatch):
+    import io
+
+    import sadrl.io
+    from sadrl.scenarios.builders import random_traffic_bank
+    from sadrl.trainers.compose import typed
+    from sadrl.trainers.config import A2CConfig
+    from sadrl.trainers.imitation import warm_start
+
+    monkeypatch.setattr(sadrl.io, "LOG_REFRESH", (0.0, 0.0))  # a log's bar draws at once, not after a minute
+    cfg = typed(compose_config("a2c_scratch", ["pretrain.teacher=rule-based", "pretrain.frames=160", "pretrain.epochs=1",
+                                               "pretrain.dagger_rounds=1"]), A2CConfig)
+    env, pilot = make_env(random_traffic_bank(4, seed=2), batch_size=4, seed=0)
+    out = io.StringIO()
+    figures = warm_start(cfg, env, pilot, make_option_actor(env), make_value_network(env), stream=out)
+    text = out.getvalue()
+    # The teacher's rollout and fit, then the round's: four steps, the last one named.
+    assert figures["pretrain/frames"] == 320 and "warm start" in text and "4/4" in text
+    assert "DAgger round 1: fitted" in text
+
+
 @pytest.mark.parametrize("overrides, message", [
     (["pretrain.teacher=expert"], "pretrain.teacher must be one of none, rule-based"),
     (["pretrain.teacher=rule-based", "hierarchy=false"], "pretrain.teacher needs hierarchy=true"),

@@ -26,6 +26,8 @@ import torch
 from tensordict import TensorDictBase
 from torch import Tensor
 
+from sadrl.io import STDOUT, progress_bar
+
 __all__ = ["TEACHERS", "PretrainConfig", "discounted_returns", "teacher_rollout", "imitate", "warm_start",
            "clone_prior", "kl_to_prior"]
 
@@ -244,34 +246,50 @@ def imitate(actor, critic, data: TensorDictBase, epochs: int, minibatch_size: in
     return figures
 
 
-def warm_start(cfg, env, pilot, actor, critic) -> dict:
+def warm_start(cfg, env, pilot, actor, critic, stream=STDOUT) -> dict:
     """Behaviour cloning of ``cfg.pretrain.teacher`` into ``actor`` and ``critic`` (nothing for
-    ``none``); returns the fit's figures and the teacher's frames, to log with the first batch."""
+    ``none``); returns the fit's figures and the teacher's frames, to log with the first batch.
+    Its steps (the teacher's answers for the training scenarios, each rollout, each fit) move a
+    progress bar on ``stream`` (None: none; :func:`sadrl.io.progress_bar`)."""
     p = cfg.pretrain
     if p.teacher == "none":
         return {}
     from sadrl.modules.baselines import RuleBasedDriver
     from sadrl.trainers.teachers import StateOptionLabels, best_constant_option, rule_based_with_search
 
+    solves = p.teacher != "rule-based"  # a teacher that solves the training scenarios first
+    bar = progress_bar(int(solves) + 2 * (1 + p.dagger_rounds), "warm start", stream, unit="step")
+
+    def step(now: str) -> None:
+        bar.set_postfix_str(now, refresh=False)
+        bar.update(1)
+
     known, relabel = {}, None
-    if p.teacher == "rule-based+search":
-        teacher, known = rule_based_with_search(env, pilot, cfg.shield)
-    elif p.teacher in ("best-option", "rule-based+best-option", "best-option-from-state"):
-        teacher, known = best_constant_option(env, pilot, cfg.shield, rule_first=p.teacher.startswith("rule"))
-        if p.teacher == "best-option-from-state":
-            base = env.base_env
-            relabel = StateOptionLabels(base.bank, config=base.config, options=pilot.options, shield=cfg.shield,
-                                        device=base.device)
-    else:
-        teacher = RuleBasedDriver()
-    share, sets = p.label_share, p.any_option
-    data = teacher_rollout(env, pilot, teacher, p.frames, cfg.loss.gamma, stats=known, relabel=relabel, share=share,
-                           any_option=sets)
-    figures = imitate(actor, critic, data, p.epochs, p.minibatch_size, p.lr)
-    for _ in range(p.dagger_rounds):
-        data = torch.cat([data, teacher_rollout(env, pilot, teacher, p.frames, cfg.loss.gamma, student=actor,
-                                                relabel=relabel, share=share, any_option=sets)])
+    with bar:
+        if p.teacher == "rule-based+search":
+            teacher, known = rule_based_with_search(env, pilot, cfg.shield)
+        elif p.teacher in ("best-option", "rule-based+best-option", "best-option-from-state"):
+            teacher, known = best_constant_option(env, pilot, cfg.shield, rule_first=p.teacher.startswith("rule"))
+            if p.teacher == "best-option-from-state":
+                base = env.base_env
+                relabel = StateOptionLabels(base.bank, config=base.config, options=pilot.options, shield=cfg.shield,
+                                            device=base.device)
+        else:
+            teacher = RuleBasedDriver()
+        if solves:
+            step("the teacher knows its scenarios")
+        share, sets = p.label_share, p.any_option
+        data = teacher_rollout(env, pilot, teacher, p.frames, cfg.loss.gamma, stats=known, relabel=relabel,
+                               share=share, any_option=sets)
+        step("the teacher drove")
         figures = imitate(actor, critic, data, p.epochs, p.minibatch_size, p.lr)
+        step("fitted")
+        for k in range(p.dagger_rounds):
+            data = torch.cat([data, teacher_rollout(env, pilot, teacher, p.frames, cfg.loss.gamma, student=actor,
+                                                    relabel=relabel, share=share, any_option=sets)])
+            step(f"DAgger round {k + 1}: the clone drove")
+            figures = imitate(actor, critic, data, p.epochs, p.minibatch_size, p.lr)
+            step(f"DAgger round {k + 1}: fitted")
     frames = p.frames * (1 + p.dagger_rounds)
     return {**known, **figures, "pretrain/frames": frames, "pretrain/decisions": int(data.shape[0])}
 
