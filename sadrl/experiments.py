@@ -4,7 +4,7 @@ An experiment config names scenario sets (set folders, or sets built determinist
 use under ``$SADRL_DATA/experiments``: synthetic ones, or real-road egos of CommonRoad
 recordings), training runs (an algorithm, seeds and ``key=value`` overrides of its trainer
 config, where ``@SET`` stands for a set's folder; the config is the algorithm's from-scratch one,
-:data:`~sadrl.trainers.config.SCRATCH_CONFIGS`, unless the run names another with ``config``),
+:data:`~sadrl.trainers.compose.SCRATCH_CONFIGS`, unless the run names another with ``config``),
 baselines, and the test sets every trained policy and baseline is evaluated on. Results go to
 ``results/experiments/NAME/``:
 
@@ -171,8 +171,7 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
     from sadrl.bench import machine_info
     from sadrl.envs.metrics import REASONS
     from sadrl.evaluation_report import load_policy
-    from sadrl.trainers.compose import compose_config, config_text
-    from sadrl.trainers.config import SCRATCH_CONFIGS
+    from sadrl.trainers.compose import SCRATCH_CONFIGS, compose_config, config_text
 
     spec = load_experiment(name)
     extra = list(overrides or [])

@@ -46,8 +46,7 @@ def episodes() -> dict[str, list[int]]:
 def training(folder: Path) -> dict[str, dict[str, float]]:
     """Last losses and actor checksum of 1280 frames of each trainer (seed 5, random traffic)."""
     from sadrl.trainers.checkpoints import load_checkpoint
-    from sadrl.trainers.compose import compose_config
-    from sadrl.trainers.config import SCRATCH_CONFIGS
+    from sadrl.trainers.compose import SCRATCH_CONFIGS, compose_config
 
     out = {}
     for algo in TRAINERS:

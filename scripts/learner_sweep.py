@@ -41,7 +41,7 @@ from sadrl.io import atomic_write_json  # noqa: E402
 from sadrl.modules.shield import ShieldConfig  # noqa: E402
 from sadrl.scenarios.building import default_set_dir, ensure_default_set  # noqa: E402
 from sadrl.scenarios.cache import load_set  # noqa: E402
-from sadrl.trainers.config import SCRATCH_CONFIGS  # noqa: E402
+from sadrl.trainers.compose import SCRATCH_CONFIGS  # noqa: E402
 
 #: label -> overrides of the A2C trainer's config.
 SETTINGS = {

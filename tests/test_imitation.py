@@ -255,7 +255,7 @@ def test_the_warm_start_moves_a_progress_bar_through_its_steps(monkeypatch):
     (["pretrain.teacher=rule-based", "pretrain.kl_coeff=-1"], "kl_coeff must be >= 0"),
     (["pretrain.teacher=best-option-from-state", "pretrain.label_share=0"], "label_share must be in"),
     (["pretrain.teacher=rule-based", "pretrain.any_option=true"], "any_option needs teacher best-option"),
-    (["pretrain.teacher=best-option", "scenarios.source=stream"], "needs a fixed one, not scenarios.source=stream"),
+    (["pretrain.teacher=best-option", "scenarios.source=stream"], "needs a fixed training set, not scenarios.source=stream"),
 ])
 def test_bad_warm_start_settings_stop_before_training(tmp_path, overrides, message):
     from sadrl.trainers.compose import typed

@@ -16,8 +16,7 @@ from sadrl.scenarios.stream import ScenarioStream, pad_bank, stream_sizes
 from sadrl.scenarios.synthetic import TYPES, generate
 from sadrl.trainers.a2c import main as train
 from sadrl.trainers.checkpoints import load_checkpoint
-from sadrl.trainers.compose import compose_config
-from sadrl.trainers.config import SCRATCH_CONFIGS
+from sadrl.trainers.compose import SCRATCH_CONFIGS, compose_config
 
 
 def fields(bank: ScenarioBank) -> dict:

@@ -6,8 +6,8 @@ import pytest
 import torch
 
 from sadrl.trainers.checkpoints import CheckpointError, load_checkpoint, save_checkpoint
-from sadrl.trainers.compose import compose_config
-from sadrl.trainers.config import CONFIGS, SCRATCH_CONFIGS
+from sadrl.trainers.compose import SCRATCH_CONFIGS, compose_config
+from sadrl.trainers.config import CONFIGS
 
 
 def config(tmp_path, *overrides, name="a2c"):

@@ -22,9 +22,12 @@ from omegaconf.errors import MissingMandatoryValue, OmegaConfBaseException
 
 from sadrl.trainers.config import CONFIGS, SCHEMAS, TrainerConfig
 
-__all__ = ["HELP", "register", "compose_config", "typed", "config_text", "config_error", "command"]
+__all__ = ["HELP", "SCRATCH_CONFIGS", "register", "compose_config", "typed", "config_text", "config_error", "command"]
 
 T = TypeVar("T", bound=TrainerConfig)
+#: Each trainer's config that trains from scratch, as the paper does (``configs/trainers/<name>.yaml``):
+#: the trainer's default run except for A2C, whose default starts from a clone (``a2c.yaml``).
+SCRATCH_CONFIGS = {"a2c": "a2c_scratch", "ppo": "ppo", "dqn": "dqn", "qrdqn": "qrdqn"}
 
 
 def _writable(node) -> None:

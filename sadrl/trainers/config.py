@@ -26,8 +26,7 @@ from sadrl.trainers.imitation import PretrainConfig
 __all__ = ["CONFIGS", "Frames", "LoggerBackend", "CriticSteps", "ScenariosConfig", "EnvConfig", "CollectorConfig",
            "OptimConfig", "NetworkConfig", "QuantileNetworkConfig", "LoggerConfig", "EvalConfig", "CheckpointConfig",
            "ExploreConfig", "BufferConfig", "A2CLossConfig", "PPOLossConfig", "DQNLossConfig", "QRDQNLossConfig",
-           "TrainerConfig", "A2CConfig", "PPOConfig", "DQNConfig", "QRDQNConfig", "SCHEMAS",
-           "SCRATCH_CONFIGS"]
+           "TrainerConfig", "A2CConfig", "PPOConfig", "DQNConfig", "QRDQNConfig", "SCHEMAS"]
 #: The trainers' YAML configs (``sadrl/configs`` links to the repository's top-level ``configs/``; wheels carry them).
 CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "trainers"
 #: A number of frames: a float in the schema (``1e6`` parses as one), a whole number once built.
@@ -365,9 +364,9 @@ class A2CConfig(TrainerConfig):
         super().__post_init__()
         if self.pretrain.teacher != "none" and not self.hierarchy:
             raise ValueError(f"{type(self).__name__}.pretrain.teacher needs hierarchy=true (a teacher chooses options)")
-        if self.pretrain.teacher not in ("none", "rule-based") and self.scenarios.source == "stream":
-            raise ValueError(f"{type(self).__name__}.pretrain.teacher={self.pretrain.teacher} solves the training set's "
-                             "scenarios first and needs a fixed one, not scenarios.source=stream (add pretrain.teacher=none)")
+        if self.pretrain.teacher not in ("none", "rule-based") and self.scenarios.source == "stream":  # it solves them first
+            raise ValueError(f"{type(self).__name__}.pretrain.teacher={self.pretrain.teacher} needs a fixed training set, "
+                             "not scenarios.source=stream (add pretrain.teacher=none)")
 
 
 @dataclass(frozen=True)
@@ -397,6 +396,3 @@ class QRDQNConfig(DQNConfig):
 
 #: The schema of each trainer, stored in Hydra's ConfigStore as ``<algo>_schema`` (:mod:`sadrl.trainers.compose`).
 SCHEMAS = {"a2c": A2CConfig, "ppo": PPOConfig, "dqn": DQNConfig, "qrdqn": QRDQNConfig}
-#: Each trainer's config that trains from scratch, as the paper does (``configs/trainers/<name>.yaml``):
-#: the same as the trainer's default run except for A2C, whose default starts from a clone (``a2c.yaml``).
-SCRATCH_CONFIGS = {"a2c": "a2c_scratch", "ppo": "ppo", "dqn": "dqn", "qrdqn": "qrdqn"}
