@@ -9,9 +9,12 @@ its caches built): wall clock from start to exit, the median. ``--tree`` runs th
 another checkout (its ``sadrl`` on ``PYTHONPATH``) instead, to compare; the stepping rate is then
 not measured. The stepping rate is measured in this process: the three policies on the test split
 with :func:`sadrl.evaluate.evaluate_policies` as the command runs them (policies x scenarios rows),
-and on the split's scenarios repeated to about ``--rows`` rows (a larger set), counting every sub-env step (the
-batch's rows times the steps until its last episode ended) over the time of the call less that of
-building its env. Prints the machine, the command and the load average; not a test.
+and on the split's scenarios repeated to about ``--rows`` rows (a larger set), eager as the command
+runs by default and again compiled (``sadrl evaluate --compile``: the env core, the pilot and the
+shield through ``torch.compile``), counting every sub-env step (the batch's rows times the steps
+until its last episode ended) over the time of the call less that of building its env; the first
+call of each, which compiles and fills the bank's caches, is timed apart (``first_wall_s``). Prints
+the machine, the command and the load average; not a test.
 """
 
 from __future__ import annotations
@@ -48,11 +51,12 @@ def command_wall(tree: Path, repeats: int, device: str = "cpu") -> dict:
             "repeats": repeats, "wall_s": statistics.median(times), "wall_s_all": times}
 
 
-def stepping_rate(target_rows: int | None, repeats: int, device: str = "cpu") -> dict:
+def stepping_rate(target_rows: int | None, repeats: int, device: str = "cpu", compile: bool = False) -> dict:
     """Env-steps/s of :func:`evaluate_policies` with the three policies on the test split (``target_rows``
-    None) or on its scenarios repeated to about ``target_rows`` rows."""
+    None) or on its scenarios repeated to about ``target_rows`` rows; ``compile``: as ``--compile`` runs."""
     import torch
 
+    from sadrl.envs.config import HighwayConfig
     from sadrl.evaluate import evaluate_policies
     from sadrl.evaluation_report import load_policy
     from sadrl.modules.hierarchy import make_env
@@ -65,20 +69,21 @@ def stepping_rate(target_rows: int | None, repeats: int, device: str = "cpu") ->
     policies = [load_policy(spec, bank)[0].to(device) for spec in POLICIES]
     rows = len(policies) * bank.batch_size[0]
     limit = int(bank.horizon.max()) + 1
-    runs = []
+    runs, config, first = [], HighwayConfig(compile=compile), None
     for k in range(repeats + 1):
         t0 = time.perf_counter()
-        make_env(bank, batch_size=rows, device=device)
+        make_env(bank, batch_size=rows, device=device, config=config)
         build = time.perf_counter() - t0
         t0 = time.perf_counter()
-        results = evaluate_policies(policies, bank, batch_size=rows, device=device)
+        results = evaluate_policies(policies, bank, batch_size=rows, device=device, config=config)
         wall = time.perf_counter() - t0
+        first = wall if first is None else first
         steps = max(int(r.steps.max()) if bool((r.codes != 0).all()) else limit for r in results)
         if k:  # the first call warms up
             runs.append({"wall_s": wall, "env_build_s": build, "steps": steps,
                          "env_steps_per_s": rows * steps / max(wall - build, 1e-9)})
     best = sorted(runs, key=lambda r: r["env_steps_per_s"])[len(runs) // 2]
-    return {"rows": rows, "threads": torch.get_num_threads(), **best}
+    return {"rows": rows, "threads": torch.get_num_threads(), "compiled": compile, "first_wall_s": first, **best}
 
 
 def main() -> None:
@@ -104,11 +109,12 @@ def main() -> None:
           f"median of {args.repeats}")
     if args.tree.resolve() == ROOT:
         out["stepping"] = []
-        for target in (None, args.rows):
-            rate = stepping_rate(target, args.repeats, args.device)
+        for target, compiled in ((None, False), (args.rows, False), (args.rows, True)):
+            rate = stepping_rate(target, args.repeats, args.device, compiled)
             out["stepping"].append(rate)
-            print(f"stepping: {rate['rows']} rows x {rate['steps']} steps, {rate['env_steps_per_s']:,.0f} env-steps/s "
-                  f"({rate['wall_s']:.2f} s, env build {rate['env_build_s']:.2f} s)")
+            print(f"stepping{' compiled' if compiled else ''}: {rate['rows']} rows x {rate['steps']} steps, "
+                  f"{rate['env_steps_per_s']:,.0f} env-steps/s ({rate['wall_s']:.2f} s, env build "
+                  f"{rate['env_build_s']:.2f} s; first call {rate['first_wall_s']:.1f} s)")
     info["load_average_after"] = os.getloadavg()
     print(f"load average before {info['load_average_before']}, after {info['load_average_after']}")
     if args.json:

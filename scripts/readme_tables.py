@@ -50,17 +50,19 @@ def evaluate_table() -> str:
     files = sorted((ROOT / "results" / "bench").glob("evaluate-*.json"))
     if not files:
         return "_No results yet: run `python scripts/bench_evaluate.py --json results/bench/evaluate-cpu.json`._"
-    lines = ["| file | command, start to exit | stepping, 120 rows | stepping, about 4,096 rows | load before / after |",
-             "|---|---:|---:|---:|---|"]
+    lines = ["| file | command, start to exit | stepping, 120 rows | stepping, about 4,096 rows | the same, compiled "
+             "| load before / after |", "|---|---:|---:|---:|---:|---|"]
     machines = {}
     for f in files:
         data = json.loads(f.read_text())
         m, c = data["machine"], data["command"]
         machines[f"{m['cpu']}, {m['cores']} cores, torch {m['torch']}"] = True
-        steps = {r["rows"] <= 256: r for r in data.get("stepping", [])}
-        cell = lambda r: f"{r['env_steps_per_s']:,.0f} env-steps/s" if r else "–"  # noqa: E731
-        lines.append(f"| `{f.name}` | {c['wall_s']:.1f} s (median of {c['repeats']}) | {cell(steps.get(True))} | "
-                     f"{cell(steps.get(False))} | {m['load_average_before'][0]:.2f} / {m['load_average_after'][0]:.2f} |")
+        steps = {(r["rows"] <= 256, r.get("compiled", False)): r for r in data.get("stepping", [])}
+        cell = lambda r: (f"{r['env_steps_per_s']:,.0f} env-steps/s" + (f" (first call {r['first_wall_s']:.0f} s)"  # noqa: E731
+                          if "first_wall_s" in r and r["rows"] > 256 else "")) if r else "–"
+        lines.append(f"| `{f.name}` | {c['wall_s']:.1f} s (median of {c['repeats']}) | {cell(steps.get((True, False)))} | "
+                     f"{cell(steps.get((False, False)))} | {cell(steps.get((False, True)))} | "
+                     f"{m['load_average_before'][0]:.2f} / {m['load_average_after'][0]:.2f} |")
     lines.append("")
     lines.append(f"Measured on: {'; '.join(machines)}. The command: `{c['command']}`; a file named with a commit "
                  "holds that commit's code, timed the same day on the same machine (`--tree`).")
