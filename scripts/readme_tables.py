@@ -449,6 +449,39 @@ def default_run_table() -> str:
     return "\n".join(lines)
 
 
+def second_set_table() -> str:
+    """The default run's five checkpoints, and those of the same recipe without the cut-in rule, on a
+    second fresh test set (results/learner/second-set.csv, written by ``sadrl evaluate``)."""
+    import csv
+
+    path = ROOT / "results" / "learner" / "second-set.csv"
+    if not path.exists():
+        return "_No results yet: see the command below._"
+    rows = list(csv.DictReader(path.open()))
+    groups = {"thedefaultrun": "the default run",
+              "flat_warmstartfromthebestconstantoptionwith2DAggerrounds_learningrate0.0001_2x10^5frames_noreturnwithin6s":
+              "the same without the cut-in rule"}
+    kinds = ["A", "B", "cutout"]
+    table: dict[str, dict[str, list[tuple[float, float]]]] = {}
+    for r in rows:
+        parts = Path(r["policy"]).parts
+        name = groups.get(parts[-2], parts[-2]) if r["policy"].endswith(".pt") else r["policy"]
+        table.setdefault(name, {}).setdefault(r["set"].rsplit("/", 1)[-1], []).append(
+            (float(r["G_percent"]), 100 * float(r["collision"])))
+    lines = ["| policy | seeds | A (100) | B (100) | cut-out (100) | collisions, all types |", "|---|---:|---:|---:|---:|---:|"]
+    for name, by_kind in table.items():
+        g = {k: [x for x, _ in by_kind[k]] for k in kinds}
+        coll = [c for k in kinds for _, c in by_kind[k]]
+        cell = lambda v: f"{sum(v) / len(v):.1f} ({min(v):.0f}–{max(v):.0f})" if len(v) > 1 else f"{v[0]:.0f}"  # noqa: E731
+        lines.append(f"| {name} | {len(g['A']) if len(g['A']) > 1 else ''} | " + " | ".join(cell(g[k]) for k in kinds)
+                     + f" | {sum(coll) / len(coll):.1f} % |")
+    lines += ["", "G in % on `fresh-synthetic-2` (`sadrl scenarios build synthetic --train 0 --test 100 --seed 20261224`, "
+              "a seed no training, tuning or choice of a setting used); the checkpoints are the sweep's rows of the warm "
+              "table (kept with `--keep`); command `sadrl evaluate maintain random rule-based CKPT.pt ... --sets "
+              "sets/fresh-synthetic-2 --out results/learner/second-set`, then `python scripts/readme_tables.py`."]
+    return "\n".join(lines)
+
+
 #: The rows of the warm table run before gaps between adjacent lanes counted as road.
 BEFORE_SEAMS = (" The rows above \"the default run\" ran before gaps of up to 0.2 m between two lanes"
                 " side by side counted as road: a lane change across such a seam of a recorded road ended off"
@@ -465,7 +498,7 @@ TABLES = {"learner": lambda: learner_table(drop=("real",), note=BEFORE_RETIMING)
           "learner-scale": lambda: learner_table("scale", ("current", "defaults")),
           "learner-discount": lambda: learner_table("discount", ("current", "defaults")),
           "learner-algorithms": lambda: learner_table("algorithms", ("current", "defaults")),
-          "learner-default-run": default_run_table,
+          "learner-default-run": default_run_table, "learner-second-set": second_set_table,
           "learner-warm": lambda: learner_table("warm", ("current", "defaults"), note=BEFORE_SEAMS),
           "learner-shield": lambda: learner_table("shield"), "learner-speeds": top_speeds_table,
           "learner-failures": failure_modes_table, "learner-return-hold": return_hold_table, "learner-constant-options": constant_options_table,
