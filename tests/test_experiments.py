@@ -62,6 +62,33 @@ def test_a_tiny_experiment_runs_and_continues(tmp_path, monkeypatch):
     assert len(seen) == 1 and seen[0].optim.lr == 0.00123 and seen[0].hierarchy is False
 
 
+def test_a_run_trains_from_scratch_unless_it_names_a_config(tmp_path, monkeypatch):
+    import sadrl.trainers.a2c as a2c
+
+    monkeypatch.setenv("SADRL_DATA", str(tmp_path / "data"))
+    spec = tmp_path / "two.yaml"
+    spec.write_text("""
+sets:
+  one: {sizes: {A: [1, 1]}, seed: 0}
+evaluate:
+  the scenario: {set: one, split: train}
+runs:
+  - {label: paper, algo: a2c, overrides: [scenarios.source=@one]}
+  - {label: default run, algo: a2c, config: a2c, overrides: [scenarios.source=@one]}
+""")
+    seen = []
+
+    def capture(cfg):
+        seen.append(cfg)
+        raise KeyboardInterrupt  # the composed config is all this test needs
+
+    monkeypatch.setattr(a2c, "main", capture)
+    for label in ("paper", "default run"):
+        with pytest.raises(KeyboardInterrupt):
+            run_experiment(str(spec), out_root=tmp_path / "results", stream=None, only=[label])
+    assert [cfg.pretrain.teacher for cfg in seen] == ["none", "best-option"]  # a2c_scratch, then a2c.yaml
+
+
 def test_every_shipped_experiment_config_loads_and_a_bad_one_is_named(tmp_path, capsys):
     for name in ("overfitting", "generalisation", "seeds", "ablation_no_hierarchy", "no_synthetic"):
         assert load_experiment(name)["runs"]
