@@ -4,12 +4,15 @@
                                 [--json results/bench/a2c-cpu.json]
 
 Both train on the embedded default set's train split. sadrl: ``python -m sadrl.trainers.a2c
---config-name a2c_scratch`` (A2C from scratch, no warm start) with its defaults and with the settings it had before options ran until they end (:data:`SETTINGS`),
-each as a whole command: wall clock from start to exit with an empty torch compile cache and again
-with the cache the first run left, and the steady-state frames/s over the last 10 updates. SB3: ``A2C("MultiInputPolicy")`` (its defaults: 5 steps per
-update) on 8 gymnasium views ``sadrl/HighwayOptions-v0`` in a ``DummyVecEnv``, the paper's own
-stack (SB3 needs ``pip install stable-baselines3``; without it that row is skipped). Prints the
-figures with the machine and the command; not a test.
+--config-name a2c_scratch`` (A2C from scratch, no warm start) for ``--frames`` with its defaults and
+with the settings it had before options ran until they end (:data:`SETTINGS`), and the default run,
+``python -m sadrl.trainers.a2c`` as it is (the clone of the best-option teacher, then 200,000 frames
+of A2C); each as a whole command: wall clock from start to exit with an empty torch compile cache
+and again with the cache the first run left, and the steady-state frames/s over the last 10 updates.
+SB3: ``A2C("MultiInputPolicy")`` (its defaults: 5 steps per update) on 8 gymnasium views
+``sadrl/HighwayOptions-v0`` in a ``DummyVecEnv``, the paper's own stack (SB3 needs ``pip install
+stable-baselines3``; without it that row is skipped). Prints the figures with the machine and the
+command; not a test.
 """
 
 from __future__ import annotations
@@ -32,32 +35,35 @@ SETTINGS = {
 }
 
 
-def bench_sadrl(label: str, overrides: list[str], frames: int, threads: int, device: str = "cpu") -> dict:
-    """One setting of ``python -m sadrl.trainers.a2c --config-name a2c_scratch``: wall clock of the whole command, from start to
-    exit (a subprocess: imports, set loading, compilation included), with an empty torch compile
-    cache (cold) and again with the cache it left (warm, :func:`sadrl.bench.cold_and_warm`), and
-    the warm run's steady-state rate over its last 10 updates (read from its CSV log)."""
+def bench_sadrl(label: str, overrides: list[str], frames: int | None, threads: int, device: str = "cpu",
+                config: str | None = "a2c_scratch") -> dict:
+    """One setting of ``python -m sadrl.trainers.a2c --config-name CONFIG`` (``config`` None: the
+    command as it is, the default run, with its own frame budget when ``frames`` is None too): wall
+    clock of the whole command, from start to exit (a subprocess: imports, set loading, the warm
+    start, compilation included), with an empty torch compile cache (cold) and again with the cache
+    it left (warm, :func:`sadrl.bench.cold_and_warm`), and the warm run's steady-state rate over its
+    last 10 updates (read from its CSV log)."""
     import csv
     import tempfile
 
     from sadrl.bench import cold_and_warm
+    from sadrl.trainers.compose import compose_config
 
+    named = ["--config-name", config] if config else []
+    budget = [] if frames is None else [f"collector.total_frames={frames}", f"eval.interval_frames={10 * frames}",
+                                        f"checkpoint.interval_frames={10 * frames}"]
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "-m", "sadrl.trainers.a2c", "--config-name", "a2c_scratch", *overrides, f"collector.total_frames={frames}",
-               f"threads={threads}", f"device={device}", "logger.backend=csv", f"logger.dir={tmp}/runs", f"eval.interval_frames={10 * frames}",
-               f"checkpoint.interval_frames={10 * frames}", f"checkpoint.path={tmp}/a2c.pt", f"hydra.run.dir={tmp}/hydra"]
+        cmd = [sys.executable, "-m", "sadrl.trainers.a2c", *named, *overrides, *budget, f"threads={threads}",
+               f"device={device}", "logger.backend=csv", f"logger.dir={tmp}/runs", f"checkpoint.path={tmp}/a2c.pt",
+               f"hydra.run.dir={tmp}/hydra"]
         wall, warm, _ = cold_and_warm(cmd, ROOT)
         log = max(Path(tmp, "runs").rglob("time/frames_per_s_recent.csv"), key=lambda f: f.stat().st_mtime)
         rows = list(csv.reader(log.open()))
         recent, total = float(rows[-1][-1]), int(float(rows[-1][0]))
-        envs = next((int(o.split("=")[1]) for o in overrides if o.startswith("env.batch_size=")), None)
-    if envs is None:
-        from sadrl.trainers.compose import compose_config
-
-        envs = int(compose_config("a2c_scratch").env.batch_size)
+    envs = int(compose_config(config or "a2c", overrides).env.batch_size)
     return {"stack": f"sadrl A2C, {label}", "envs": envs, "frames": total, "frames_per_s": recent,
             "wall_s": wall, "wall_warm_s": warm,
-            "command": " ".join(["python -m sadrl.trainers.a2c --config-name a2c_scratch", *overrides])}
+            "command": " ".join(["python -m sadrl.trainers.a2c", *named, *overrides])}
 
 
 def bench_sb3(frames: int, threads: int) -> dict | None:
@@ -98,6 +104,8 @@ def main() -> int:
     from sadrl.bench import machine_info
 
     rows = [bench_sadrl(label, overrides, args.frames, args.threads, args.device) for label, overrides in SETTINGS.items()]
+    rows.append(bench_sadrl("the default run (the clone, then 200,000 frames of A2C)", [], None, args.threads,
+                            args.device, config=None))
     sb3 = bench_sb3(args.sb3_frames, args.threads)
     if sb3:
         rows.append(sb3)
