@@ -270,6 +270,18 @@ def a2c_bench_table() -> str:
     return "\n".join(lines)
 
 
+def _collision_share(test: dict, kinds: list[str]) -> float:
+    """The collision share (%) over all episodes of ``kinds`` in one evaluation (``{kind: {"episodes",
+    "shares"}}``, as the sweep writes it)."""
+    return 100 * sum(test[k]["shares"]["collision"] * test[k]["episodes"] for k in kinds) / sum(
+        test[k]["episodes"] for k in kinds)
+
+
+def _spread(values: list[float], digits: int = 0) -> str:
+    """``mean (lowest–highest)`` of ``values``, the mean to ``digits`` decimals."""
+    return f"{sum(values) / len(values):.{digits}f} ({min(values):.0f}–{max(values):.0f})"
+
+
 def learner_table(name: str = "sweep", also: tuple[str, str] | None = None, drop: tuple[str, ...] = (),
                   note: str = "") -> str:
     """G per test type: each trainer setting's mean and min-max over seeds, the baselines beside them.
@@ -295,12 +307,8 @@ def learner_table(name: str = "sweep", also: tuple[str, str] | None = None, drop
     for run in data["runs"]:
         settings.setdefault(run["setting"], []).append(run)
     for label, runs in settings.items():
-        cells = []
-        for k in kinds:
-            g = [100 * r["test"][k]["shares"]["goal_reached"] for r in runs]
-            cells.append(f"{sum(g) / len(g):.0f} ({min(g):.0f}–{max(g):.0f})")
-        coll = [100 * sum(r["test"][k]["shares"]["collision"] * r["test"][k]["episodes"] for k in kinds)
-                / sum(r["test"][k]["episodes"] for k in kinds) for r in runs]
+        cells = [_spread([100 * r["test"][k]["shares"]["goal_reached"] for r in runs]) for k in kinds]
+        coll = [_collision_share(r["test"], kinds) for r in runs]
         steps = sum(r["optimiser_steps"] for r in runs) / len(runs)
         wall = sum(r["wall_s"] for r in runs) / len(runs)
         if label.startswith("defaults"):  # A2C from scratch (a2c_scratch) at its defaults
@@ -310,9 +318,7 @@ def learner_table(name: str = "sweep", also: tuple[str, str] | None = None, drop
                      + f" | {sum(coll) / len(coll):.1f} % | {steps:,.0f} | {wall:.0f} |")
     for policy, result in data["baselines"].items():
         cells = [f"{100 * result[k]['shares']['goal_reached']:.0f}" for k in kinds]
-        coll = 100 * sum(result[k]["shares"]["collision"] * result[k]["episodes"] for k in kinds) / sum(
-            result[k]["episodes"] for k in kinds)
-        lines.append(f"| {policy} | | " + " | ".join(cells) + f" | {coll:.1f} % | | |")
+        lines.append(f"| {policy} | | " + " | ".join(cells) + f" | {_collision_share(result, kinds):.1f} % | | |")
     m = data["machine"]
     lines.append("")
     lines.append(f"G in % on the test sets `{'`, `'.join(Path(s).name for s in data['sets'])}` (scenarios per type in "
@@ -408,6 +414,7 @@ BEFORE_RETIMING = (" Measured before the real-road egos were read at their recor
                    " is left out (see the table of the following-distance rule for real-road egos); the shield"
                    " had no following-distance rule then.")
 
+
 def default_run_table() -> str:
     """The default run's seeds (rows "the default run" of results/learner/warm.json) beside the
     rule-based driver, random and the paper's best policy and random (configs/experiments/generalisation.yaml)."""
@@ -418,23 +425,15 @@ def default_run_table() -> str:
     if not runs:
         return "_No results yet: run `python scripts/learner_sweep.py ... --only \"the default run\"`._"
     kinds = ["A", "B", "cutout", "real"]
-
-    def collisions(test: dict) -> float:
-        return 100 * sum(test[k]["shares"]["collision"] * test[k]["episodes"] for k in kinds) / sum(
-            test[k]["episodes"] for k in kinds)
-
     lines = ["| policy | A | B | cut-out | real-road recordings | collisions, all types |", "|---|---:|---:|---:|---:|---:|"]
-    cells = []
-    for k in kinds:
-        g = [100 * r["test"][k]["shares"]["goal_reached"] for r in runs]
-        cells.append(f"{sum(g) / len(g):.1f} ({min(g):.0f}–{max(g):.0f})")
-    coll = [collisions(r["test"]) for r in runs]
+    cells = [_spread([100 * r["test"][k]["shares"]["goal_reached"] for r in runs], 1) for k in kinds]
+    coll = [_collision_share(r["test"], kinds) for r in runs]
     lines.append(f"| the default run, {len(runs)} seeds: mean (lowest–highest) | " + " | ".join(cells)
                  + f" | {sum(coll) / len(coll):.2f} % |")
     for name in ("rule-based", "random"):
         b = data["baselines"][name]
         lines.append(f"| {name} | " + " | ".join(f"{100 * b[k]['shares']['goal_reached']:.0f}" for k in kinds)
-                     + f" | {collisions(b):.1f} % |")
+                     + f" | {_collision_share(b, kinds):.1f} % |")
     paper = yaml.safe_load((ROOT / "configs" / "experiments" / "generalisation.yaml").read_text())["paper"]
     for label, row in (("the paper's best policy (WES + real-road)", paper["WES + real-road"]),
                        ("the paper's random", paper["random"])):
@@ -472,7 +471,7 @@ def second_set_table() -> str:
     for name, by_kind in table.items():
         g = {k: [x for x, _ in by_kind[k]] for k in kinds}
         coll = [c for k in kinds for _, c in by_kind[k]]
-        cell = lambda v: f"{sum(v) / len(v):.1f} ({min(v):.0f}–{max(v):.0f})" if len(v) > 1 else f"{v[0]:.0f}"  # noqa: E731
+        cell = lambda v: _spread(v, 1) if len(v) > 1 else f"{v[0]:.0f}"  # noqa: E731
         lines.append(f"| {name} | {len(g['A']) if len(g['A']) > 1 else ''} | " + " | ".join(cell(g[k]) for k in kinds)
                      + f" | {sum(coll) / len(coll):.1f} % |")
     lines += ["", "G in % on `fresh-synthetic-2` (`sadrl scenarios build synthetic --train 0 --test 100 --seed 20261224`, "
