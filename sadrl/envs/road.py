@@ -204,10 +204,11 @@ def offsets_on_lanes(centre: LaneProjection, lane_length: Tensor, ox: Tensor, oy
     s = centre.s_line + o_x * ux + o_y * uy
     d = centre.lateral + ux * o_y - uy * o_x
     length = lane_length[:, None, :]
-    within = (d.abs() <= centre.half_width) & (s >= 0) & (s <= length) & (length > 0)
+    along = (s >= 0) & (s <= length) & (length > 0)
+    within = (d.abs() <= centre.half_width) & along
     if seam <= 0:
         return within
-    near = (d.abs() <= centre.half_width + seam) & (s >= 0) & (s <= length) & (length > 0)
+    near = (d.abs() <= centre.half_width + seam) & along
     return within | (near & (near.sum(-1, keepdim=True) >= 2))
 
 
