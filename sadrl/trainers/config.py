@@ -21,7 +21,7 @@ from sadrl.devices import is_device_name
 from sadrl.envs.config import HighwayConfig
 from sadrl.modules.options import OptionConfig
 from sadrl.modules.shield import ShieldConfig
-from sadrl.trainers.imitation import PretrainConfig
+from sadrl.trainers.imitation import SCENARIO_TEACHERS, PretrainConfig
 
 __all__ = ["CONFIGS", "Frames", "LoggerBackend", "CriticSteps", "ScenariosConfig", "EnvConfig", "CollectorConfig",
            "OptimConfig", "NetworkConfig", "QuantileNetworkConfig", "LoggerConfig", "EvalConfig", "CheckpointConfig",
@@ -364,7 +364,7 @@ class A2CConfig(TrainerConfig):
         super().__post_init__()
         if self.pretrain.teacher != "none" and not self.hierarchy:
             raise ValueError(f"{type(self).__name__}.pretrain.teacher needs hierarchy=true (a teacher chooses options)")
-        if self.pretrain.teacher not in ("none", "rule-based") and self.scenarios.source == "stream":  # it solves them first
+        if self.pretrain.teacher in SCENARIO_TEACHERS and self.scenarios.source == "stream":  # it solves them first
             raise ValueError(f"{type(self).__name__}.pretrain.teacher={self.pretrain.teacher} needs a fixed training set, "
                              "not scenarios.source=stream (add pretrain.teacher=none)")
 

@@ -28,7 +28,7 @@ from torch import Tensor
 
 from sadrl.io import STDOUT, progress_bar
 
-__all__ = ["TEACHERS", "PretrainConfig", "discounted_returns", "teacher_rollout", "imitate", "warm_start",
+__all__ = ["TEACHERS", "SCENARIO_TEACHERS", "PretrainConfig", "discounted_returns", "teacher_rollout", "imitate", "warm_start",
            "clone_prior", "kl_to_prior"]
 
 #: The teachers a run can start from (``none``: no warm start; ``rule-based+search``: the rule-based
@@ -39,6 +39,8 @@ __all__ = ["TEACHERS", "PretrainConfig", "discounted_returns", "teacher_rollout"
 #: from it, :class:`sadrl.trainers.teachers.StateOptionLabels`).
 TEACHERS = ("none", "rule-based", "rule-based+search", "best-option", "rule-based+best-option",
             "best-option-from-state")
+#: The teachers that solve the training set's scenarios before they drive (the search, the constant options).
+SCENARIO_TEACHERS = ("rule-based+search", "best-option", "rule-based+best-option", "best-option-from-state")
 
 
 @dataclass(frozen=True)
@@ -257,7 +259,7 @@ def warm_start(cfg, env, pilot, actor, critic, stream=STDOUT) -> dict:
     from sadrl.modules.baselines import RuleBasedDriver
     from sadrl.trainers.teachers import StateOptionLabels, best_constant_option, rule_based_with_search
 
-    solves = p.teacher != "rule-based"  # a teacher that solves the training scenarios first
+    solves = p.teacher in SCENARIO_TEACHERS
     bar = progress_bar(int(solves) + 2 * (1 + p.dagger_rounds), "warm start", stream, unit="step")
 
     def step(now: str) -> None:
