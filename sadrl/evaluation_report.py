@@ -19,7 +19,7 @@ from sadrl.io import STDERR, atomic_write_text, progress_bar
 
 __all__ = ["load_policy", "load_splits", "evaluate_sets", "markdown_table", "csv_text"]
 
-BASELINES = ("maintain", "random", "random-per-step", "untrained", "rule-based")
+BASELINES = ("maintain", "random", "random-per-step", "untrained", "rule-based", "search")
 
 
 def load_policy(spec: str, bank: ScenarioBank) -> tuple[TensorDictModuleBase, bool]:
@@ -29,6 +29,9 @@ def load_policy(spec: str, bank: ScenarioBank) -> tuple[TensorDictModuleBase, bo
     An option's name (``"change_right/maintain"``, one of :data:`~sadrl.modules.options.OPTIONS`) is
     the policy that always asks for that option (the shield replaces it where it is not allowed).
     ``module:attribute`` names a ``TensorDictModule`` or a function of no arguments that returns one.
+    ``search`` is the oracle that knows each scenario's future: in every scenario of ``bank`` the plan
+    the solvability search finds (:func:`~sadrl.scenarios.search.search`, with the default options and
+    shield), the rule-based driver where it finds none; it holds for that bank only.
     """
     from sadrl.modules.baselines import ConstantOption, RandomOption, RuleBasedDriver, maintain_policy, untrained_actor
     from sadrl.modules.options import OPTIONS
@@ -47,6 +50,11 @@ def load_policy(spec: str, bank: ScenarioBank) -> tuple[TensorDictModuleBase, bo
         return untrained_actor(make_env(bank, batch_size=1)[0]), True
     if spec == "rule-based":
         return RuleBasedDriver(), True
+    if spec == "search":
+        from sadrl.scenarios.search import search
+        from sadrl.trainers.teachers import PlanDriver
+
+        return PlanDriver(search(bank.to("cpu")).plan, RuleBasedDriver(), float(bank.dt[0])), True
     if spec.endswith(".pt"):
         return checkpoint_policy(spec, bank)
     if ":" in spec:

@@ -78,14 +78,16 @@ def set_folder_of(name: str, spec: dict) -> Path:
     return default_set_dir().parent / "experiments" / f"{name}-{digest}"
 
 
-def _set_folder(name: str, spec: dict) -> Path:
+def _set_folder(name: str, spec: dict, sets: dict | None = None) -> Path:
     """A named set of the experiment: ``default``; a folder (``path``); real-road egos of the
     CommonRoad recordings in a folder (``from``, with ``max_speed_change``, ``test_share``,
-    ``seed``), or a synthetic set (``sizes``, ``seed``, ``easy_share``), both built on first use."""
+    ``seed``), or a synthetic set (``sizes``, ``seed``, ``easy_share``), both built on first use;
+    or the union of other sets of the experiment (``union``: their names), :func:`union_set`."""
     from sadrl.scenarios.building import build_real_road_set, build_synthetic_set, built_by_this_selection, \
         ensure_default_set
     from sadrl.scenarios.commonroad_files import commonroad_files
 
+    sets = sets or {}
     if name == "default":
         return ensure_default_set()
     if "path" in spec:
@@ -93,6 +95,12 @@ def _set_folder(name: str, spec: dict) -> Path:
         if not (folder / "manifest.json").is_file():
             raise ValueError(f"sets.{name}.path: {folder} is not a scenario set folder (no manifest.json)")
         return folder
+    if "union" in spec:
+        members = [str(m) for m in spec["union"]]
+        if not members or name in members or any(m not in sets for m in members):
+            raise ValueError(f"sets.{name}.union: expected names of the experiment's other sets, got {spec['union']}")
+        resolved = {m: _set_folder(m, sets[m], sets) for m in members}
+        return union_set(set_folder_of(name, {"union": {m: str(f) for m, f in resolved.items()}}), resolved)
     folder = set_folder_of(name, spec)
     if "from" in spec:
         source = Path(spec["from"]).expanduser()
@@ -110,6 +118,31 @@ def _set_folder(name: str, spec: dict) -> Path:
         sizes = {kind: tuple(v) for kind, v in spec["sizes"].items()}
         build_synthetic_set(folder, sizes, seed=int(spec.get("seed", 0)), easy_share=float(spec.get("easy_share", 0.0)),
                             overwrite=folder.exists())
+    return folder
+
+
+def union_set(folder: Path, members: dict[str, Path]) -> Path:
+    """A set folder whose splits hold the scenario types of every set of ``members`` (``{name: folder}``):
+    ``SPLIT/TYPE`` links to the member's folder of that type, the manifest names the members.
+    Two members with scenarios of one type in one split are an error (the union would lose some)."""
+    links: dict[tuple[str, str], Path] = {}
+    for member, root in members.items():
+        for split_dir in sorted(p for p in Path(root).iterdir() if p.is_dir() and not p.name.startswith(".")):
+            for kind_dir in sorted(p for p in split_dir.iterdir() if p.is_dir() and any(p.iterdir())):
+                key = (split_dir.name, kind_dir.name)
+                if key in links:
+                    raise ValueError(f"union of {sorted(members)}: {member} and another set both hold "
+                                     f"{kind_dir.name} scenarios in {split_dir.name}")
+                links[key] = kind_dir.resolve()
+    manifest = {"kind": "union", "of": {m: str(Path(f).resolve()) for m, f in members.items()},
+                "splits": {split: sorted(k for s, k in links if s == split) for split in sorted({s for s, _ in links})}}
+    if (folder / "manifest.json").is_file() and json.loads((folder / "manifest.json").read_text()) == manifest:
+        return folder
+    shutil.rmtree(folder, ignore_errors=True)
+    for (split, kind), target in links.items():
+        (folder / split).mkdir(parents=True, exist_ok=True)
+        (folder / split / kind).symlink_to(target, target_is_directory=True)
+    atomic_write_json(folder / "manifest.json", manifest)
     return folder
 
 
@@ -186,7 +219,7 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
     results.setdefault("runs", {})
     used = {e["set"] for e in spec["evaluate"].values()} | {
         o.partition("=@")[2] for r in spec["runs"] for o in r.get("overrides", []) if "=@" in o}
-    folders = {s: _set_folder(s, spec.get("sets", {}).get(s, {})) for s in sorted(used)}
+    folders = {s: _set_folder(s, spec.get("sets", {}).get(s, {}), spec.get("sets", {})) for s in sorted(used)}
     banks = _eval_banks(spec, folders)
 
     def save() -> None:

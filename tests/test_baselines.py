@@ -96,3 +96,19 @@ def test_the_untrained_actor_samples_the_same_episodes_from_run_to_run():
     # It does sample: the same actor's greedy choices drive differently.
     greedy = evaluate(untrained_actor(env).module, bank, batch_size=3)
     assert not torch.equal(greedy.steps, runs[0].steps)
+
+
+def test_the_search_oracle_reaches_the_goal_wherever_a_plan_or_the_rule_based_driver_does(type_a):
+    from sadrl.envs.metrics import Termination
+    from sadrl.evaluation_report import load_policy
+    from sadrl.scenarios.search import search
+
+    oracle, hierarchical = load_policy("search", type_a)
+    goal = int(Termination.GOAL_REACHED)
+    reached = evaluate(oracle, type_a).codes == goal
+    solvable = search(type_a).solvable
+    rule = evaluate(RuleBasedDriver(), type_a).codes == goal
+    assert hierarchical and solvable.any() and not solvable.all()  # the bank tells the two apart
+    # Each plan the search found reaches the goal again when the oracle drives it through the env;
+    # elsewhere it drives as the rule-based driver does.
+    assert torch.equal(reached, solvable | rule)

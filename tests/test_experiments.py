@@ -3,6 +3,7 @@
 import json
 
 import pytest
+import torch
 
 from sadrl.cli import main
 from sadrl.experiments import load_experiment, run_experiment
@@ -222,3 +223,24 @@ def wilson_interval_pct(k, n):
     from sadrl.experiments import wilson_interval
 
     return tuple(f"{100 * v:.0f}" for v in wilson_interval(k, n))
+
+
+def test_a_union_set_trains_on_the_types_of_its_members_and_refuses_overlaps(tmp_path, monkeypatch):
+    from sadrl.experiments import _set_folder
+    from sadrl.scenarios.cache import load_set, split_kinds
+
+    monkeypatch.setenv("SADRL_DATA", str(tmp_path / "data"))
+    sets = {"a": {"sizes": {"A": [1, 0]}, "seed": 0}, "b": {"sizes": {"B": [2, 1]}, "seed": 0},
+            "both": {"union": ["a", "b"]}, "twice": {"union": ["a", "a2"]}, "a2": {"sizes": {"A": [1, 0]}, "seed": 1},
+            "stranger": {"union": ["a", "nowhere"]}}
+    both = _set_folder("both", sets["both"], sets)
+    members = {k: load_set(_set_folder(k, sets[k], sets), "train") for k in ("a", "b")}
+    train = load_set(both, "train")
+    assert split_kinds(both, "train") == ["A", "B", "B"]
+    assert torch.equal(train.ego_v, torch.cat([members["a"].ego_v, members["b"].ego_v]))
+    assert load_set(both, "test").batch_size[0] == 1  # b's test scenario
+    assert _set_folder("both", sets["both"], sets) == both  # built once, found again
+    with pytest.raises(ValueError, match="both hold A scenarios in train"):
+        _set_folder("twice", sets["twice"], sets)
+    with pytest.raises(ValueError, match="sets.stranger.union"):
+        _set_folder("stranger", sets["stranger"], sets)

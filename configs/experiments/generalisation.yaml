@@ -1,14 +1,16 @@
 # sadrl experiment generalisation
 description: >-
-  The generalisation table: A2C trained on each training set of the embedded default set (A only,
-  B only, cut-out only, all three, real-road-like naturalistic traffic only, all three with 20 %
-  easy scenarios (WES), WES plus naturalistic traffic), 10^6 frames each (the paper's budget),
-  three seeds per row. Each policy is evaluated once on every test scenario of the default set (A,
-  B, cut-out and naturalistic traffic, 10 each), on fresh test sets built with a seed used nowhere
-  else (20261220: 100 scenarios per type A, B, cut-out), and on the free-flow real-road egos of the
-  shared CommonRoad recordings (../shared/scenarios/commonroad, speed change at most 3 m/s, every
-  ego a test ego), with the other vehicles replaying their recordings and again with up to four
-  reactive followers per episode.
+  The generalisation table at the paper's scale: A2C (from scratch, the paper's) trained on A
+  only, B only, cut-out only, all three ("full"), all three with 20 % easy scenarios (WES), the
+  real-road egos of the shared CommonRoad recordings only, and WES plus those egos; 1000 training
+  scenarios per synthetic type (built with seed 0), 10^6 frames each (the paper's budget), ten
+  seeds per row. The recordings (../shared/scenarios/commonroad; free flow: speed change at most
+  3 m/s) give 100 egos, split by recording (30 % of the recordings, split seed 1): 70 train egos,
+  30 test egos, from highD, exiD and US-101. Every policy is evaluated once on every test scenario:
+  200 per type A, B, cut-out and 200 of naturalistic IDM/MOBIL traffic (seed 0, drawn apart from
+  the training scenarios), fresh A, B, cut-out sets built with a seed used nowhere else (20270101,
+  200 per type), and the 30 test egos, with the other vehicles replaying their recordings and again
+  with up to four reactive followers per episode.
 # The paper's G (%), row by row against ours: its training sets had 1000 scenarios per type (A, B,
 # cut-out; "full" = all three), its real-road set 300 highD recordings, its test sets 200 per type;
 # its real-road column (highD recordings) stands beside ours of the recordings.
@@ -23,25 +25,28 @@ paper:
   WES: {A: 86.0, B: 68.0, cutout: 60.0, real-road (recordings): 76.0}
   WES + real-road: {A: 94.5, B: 69.5, cutout: 75.0, real-road (recordings): 82.0}
 sets:
-  wes: {sizes: {A: [30, 10], B: [30, 10], cutout: [30, 10], naturalistic: [30, 10]}, seed: 0, easy_share: 0.2}
-  fresh: {sizes: {A: [0, 100], B: [0, 100], cutout: [0, 100]}, seed: 20261220}
-  real: {from: ../shared/scenarios/commonroad, max_speed_change: 3, test_share: 1.0}
-baselines: [maintain, random, rule-based]
+  paper: {sizes: {A: [1000, 200], B: [1000, 200], cutout: [1000, 200], naturalistic: [0, 200]}, seed: 0}
+  wes: {sizes: {A: [1000, 0], B: [1000, 0], cutout: [1000, 0]}, seed: 0, easy_share: 0.2}
+  fresh: {sizes: {A: [0, 200], B: [0, 200], cutout: [0, 200]}, seed: 20270101}
+  real: {from: ../shared/scenarios/commonroad, max_speed_change: 3, test_share: 0.3, seed: 1}
+  wes_real: {union: [wes, real]}
+baselines: [maintain, random, rule-based, search]
 evaluate:
-  A: {set: default, kinds: [A]}
-  B: {set: default, kinds: [B]}
-  cutout: {set: default, kinds: [cutout]}
-  naturalistic: {set: default, kinds: [naturalistic]}
+  A: {set: paper, kinds: [A]}
+  B: {set: paper, kinds: [B]}
+  cutout: {set: paper, kinds: [cutout]}
+  naturalistic: {set: paper, kinds: [naturalistic]}
   A (fresh): {set: fresh, kinds: [A]}
   B (fresh): {set: fresh, kinds: [B]}
   cutout (fresh): {set: fresh, kinds: [cutout]}
   real-road (recordings): {set: real}
   real-road (recordings, reactive): {set: real, reactive: 4}
+# Every run: the training-time test only at the end (eval.interval_frames), on the paper set's test split.
 runs:
-  - {seeds: [0, 1, 2], label: A only, algo: a2c, overrides: ["scenarios.kinds=[A]", threads=2]}
-  - {seeds: [0, 1, 2], label: B only, algo: a2c, overrides: ["scenarios.kinds=[B]", threads=2]}
-  - {seeds: [0, 1, 2], label: cut-out only, algo: a2c, overrides: ["scenarios.kinds=[cutout]", threads=2]}
-  - {seeds: [0, 1, 2], label: A + B + cut-out, algo: a2c, overrides: ["scenarios.kinds=[A,B,cutout]", threads=2]}
-  - {seeds: [0, 1, 2], label: real-road only, algo: a2c, overrides: ["scenarios.kinds=[naturalistic]", threads=2]}
-  - {seeds: [0, 1, 2], label: WES, algo: a2c, overrides: [scenarios.source=@wes, "scenarios.kinds=[A,B,cutout]", threads=2]}
-  - {seeds: [0, 1, 2], label: WES + real-road, algo: a2c, overrides: [scenarios.source=@wes, threads=2]}
+  - {seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], label: A only, algo: a2c, overrides: [scenarios.source=@paper, "scenarios.kinds=[A]", scenarios.test_source=@paper, eval.interval_frames=2000000, threads=2]}
+  - {seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], label: B only, algo: a2c, overrides: [scenarios.source=@paper, "scenarios.kinds=[B]", scenarios.test_source=@paper, eval.interval_frames=2000000, threads=2]}
+  - {seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], label: cut-out only, algo: a2c, overrides: [scenarios.source=@paper, "scenarios.kinds=[cutout]", scenarios.test_source=@paper, eval.interval_frames=2000000, threads=2]}
+  - {seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], label: A + B + cut-out, algo: a2c, overrides: [scenarios.source=@paper, "scenarios.kinds=[A,B,cutout]", scenarios.test_source=@paper, eval.interval_frames=2000000, threads=2]}
+  - {seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], label: WES, algo: a2c, overrides: [scenarios.source=@wes, "scenarios.kinds=[A,B,cutout]", scenarios.test_source=@paper, eval.interval_frames=2000000, threads=2]}
+  - {seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], label: real-road only, algo: a2c, overrides: [scenarios.source=@real, scenarios.test_source=@paper, eval.interval_frames=2000000, threads=2]}
+  - {seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], label: WES + real-road, algo: a2c, overrides: [scenarios.source=@wes_real, scenarios.test_source=@paper, eval.interval_frames=2000000, threads=2]}
