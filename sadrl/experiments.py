@@ -14,9 +14,12 @@ baselines, and the test sets every trained policy and baseline is evaluated on. 
     curves.png         termination-share training curves per label (mean and spread over seeds)
     configs/*.yaml     the exact trainer config of each run
     runs/              the CSV logs
+    checkpoints/       the last checkpoint of each run
 
 A run already in ``results.json`` with the same config is not run again, so an interrupted
 experiment continues where it stopped; ``sadrl experiment all`` runs the whole :data:`SUITE` so.
+An evaluation set added to the config since is evaluated on the checkpoint of each run done
+before (kept under ``checkpoints/``), and the baselines measured on the same clean commit are kept.
 """
 
 from __future__ import annotations
@@ -225,10 +228,12 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
     def save() -> None:
         merge_results(results_file, results)
 
-    # Baselines, once per evaluation set.
+    # Baselines, once per evaluation set; those measured before on this (clean) commit are kept.
+    before = results.get("baselines", {}) if commit and "+" not in commit and \
+        results.get("baselines_commit") == commit else {}
     results["baselines_commit"] = commit
-    results["baselines"] = {b: {label: _figures(*load_policy(b, bank[0]), bank) for label, bank in banks.items()}
-                            for b in spec.get("baselines", [])}
+    results["baselines"] = {b: {label: before.get(b, {}).get(label) or _figures(*load_policy(b, bank[0]), bank)
+                                for label, bank in banks.items()} for b in spec.get("baselines", [])}
     save()
     for run in spec["runs"]:
         label, algo = run["label"], run["algo"]
@@ -241,7 +246,14 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
                 f"checkpoint.path={out / 'checkpoints' / f'{_slug(label)}-seed{seed}.pt'}"]
             cfg = compose_config(run.get("config", SCRATCH_CONFIGS[algo]), overrides)  # the paper's: from scratch
             text = config_text(cfg)
-            if results["runs"].get(key, {}).get("config") == text:
+            done = results["runs"].get(key, {})
+            if done.get("config") == text and (missing := [e for e in banks if e not in done["eval"]]) \
+                    and Path(cfg.checkpoint.path).is_file():
+                for ev_label in missing:  # an evaluation set added since: its checkpoint, evaluated
+                    done["eval"][ev_label] = _figures(*load_policy(str(cfg.checkpoint.path), banks[ev_label][0]),
+                                                      banks[ev_label])
+                save()
+            if done.get("config") == text and all(e in done["eval"] for e in banks):
                 continue  # done before with this config
             if stream:
                 stream.write(f"== {spec['name']}: {key} ({algo})\n")

@@ -104,9 +104,11 @@ def render(root: Path = ROOT / "results" / "experiments") -> tuple[str, int]:
              "arXiv:2506.23023 (2025). Every number states its test scenarios, frames, "
              "wall time, seeds and machine. The paper's figures beside ours come from each experiment's config "
              "(`configs/experiments/NAME.yaml`, its `paper:` entry); where the paper's number for a policy is "
-             "not given, only ours is shown. The default set's test splits are small (10 scenarios per type; 1 "
-             "in the overfitting test): read differences of one or two scenarios there as noise; the fresh "
-             "sets (100 per type, built with a seed used nowhere else) and the recordings are what to compare, "
+             "not given, only ours is shown. Each section states its sets: the generalisation table is at the "
+             "paper's scale (1000 training and 200 test scenarios per synthetic type, ten seeds per row); the "
+             "experiments on the embedded default set have small test splits (10 scenarios per type; 1 in the "
+             "overfitting test), where a difference of one or two scenarios is noise. Compare the large test sets, "
+             "the fresh sets (built with a seed used nowhere else) and the recordings, "
              "with G's 95 % interval beside each figure.", ""]
     if missing:
         parts += ["Not run yet: " + ", ".join(f"`{n}`" for n in missing) + ".", ""]

@@ -49,6 +49,22 @@ def test_a_tiny_experiment_runs_and_continues(tmp_path, monkeypatch):
 
     monkeypatch.setattr(a2c, "main", lambda *a, **k: pytest.fail("trained again"))
     run_experiment(str(spec), out_root=tmp_path / "results", stream=None)
+    # An evaluation set added since is evaluated on each run's checkpoint, without training again;
+    # on one clean commit, the baselines measured before are kept and only the new set's measured.
+    import sadrl.experiments as experiments
+
+    monkeypatch.setattr(experiments, "source_commit", lambda: "1" * 40)
+    run_experiment(str(spec), out_root=tmp_path / "results", stream=None)
+    spec.write_text(TINY.replace("  the scenario: {set: one, split: train}",
+                                 "  the scenario: {set: one, split: train}\n  its test: {set: one}"))
+    measured, figures = [], experiments._figures
+    monkeypatch.setattr(experiments, "_figures", lambda *a: measured.append(a[0]) or figures(*a))
+    again = run_experiment(str(spec), out_root=tmp_path / "results", stream=None)
+    assert len(measured) == 1 + 3  # maintain on the new set, then the three runs' checkpoints
+    assert all(r["eval"]["its test"]["scenarios"] == 1 for r in again["runs"].values())
+    assert again["runs"]["A2C / seed 1"]["eval"]["the scenario"] == run["eval"]["the scenario"]
+    assert again["baselines"]["maintain"]["the scenario"] == results["baselines"]["maintain"]["the scenario"]
+    spec.write_text(TINY)
     # Overrides for every run make another config: the run trains again, with them.
     seen = []
 

@@ -9,8 +9,9 @@ description: >-
   30 test egos, from highD, exiD and US-101. Every policy is evaluated once on every test scenario:
   200 per type A, B, cut-out and 200 of naturalistic IDM/MOBIL traffic (seed 0, drawn apart from
   the training scenarios), fresh A, B, cut-out sets built with a seed used nowhere else (20270101,
-  200 per type), and the 30 test egos, with the other vehicles replaying their recordings and again
-  with up to four reactive followers per episode.
+  200 per type), the 30 free-flow test egos, and all 68 egos of the same test recordings (no speed
+  filter: there the replayed traffic brakes and changes lanes around the ego), each with the other
+  vehicles replaying their recordings and again with up to four reactive followers per episode.
 # The paper's G (%), row by row against ours: its training sets had 1000 scenarios per type (A, B,
 # cut-out; "full" = all three), its real-road set 300 highD recordings, its test sets 200 per type;
 # its real-road column (highD recordings) stands beside ours of the recordings.
@@ -29,6 +30,7 @@ sets:
   wes: {sizes: {A: [1000, 0], B: [1000, 0], cutout: [1000, 0]}, seed: 0, easy_share: 0.2}
   fresh: {sizes: {A: [0, 200], B: [0, 200], cutout: [0, 200]}, seed: 20270101}
   real: {from: ../shared/scenarios/commonroad, max_speed_change: 3, test_share: 0.3, seed: 1}
+  real_all: {from: ../shared/scenarios/commonroad, test_share: 0.3, seed: 1}
   wes_real: {union: [wes, real]}
 baselines: [maintain, random, rule-based, search]
 evaluate:
@@ -41,6 +43,8 @@ evaluate:
   cutout (fresh): {set: fresh, kinds: [cutout]}
   real-road (recordings): {set: real}
   real-road (recordings, reactive): {set: real, reactive: 4}
+  real-road (all egos): {set: real_all}
+  real-road (all egos, reactive): {set: real_all, reactive: 4}
 # Every run: the training-time test only at the end (eval.interval_frames), on the paper set's test split.
 runs:
   - {seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], label: A only, algo: a2c, overrides: [scenarios.source=@paper, "scenarios.kinds=[A]", scenarios.test_source=@paper, eval.interval_frames=2000000, threads=2]}
