@@ -195,12 +195,15 @@ def _figures(policy, hierarchical: bool, bank_config: tuple) -> dict:
 
 
 def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments", only: list[str] | None = None,
-                   stream=STDOUT, overrides: list[str] | None = None) -> dict:
+                   stream=STDOUT, overrides: list[str] | None = None, isolate: bool = True) -> dict:
     """Run (or continue) experiment ``name``; returns the results written to ``results.json``.
 
     ``overrides`` (``key=value``) are added to every run's own, e.g. ``["device=cuda"]``; a run done
     before with another config runs again. Jobs of one experiment may run at once (each with its
     own ``only``): each run is merged into ``results.json`` under a lock (:func:`merge_results`).
+    With ``isolate`` each run trains in a process of its own (:func:`_train_in_child`), so that
+    what one run holds (its training set's tensors, compiled code) is returned to the system
+    before the next: at the paper's scale one process training run after run outgrows 24 GiB.
     """
     import importlib
 
@@ -260,7 +263,10 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
             for old in (out / "runs").glob(f"{_slug(label)}__seed{seed}__*"):  # logs of an older config
                 shutil.rmtree(old, ignore_errors=True)
             t0 = time.perf_counter()
-            last = importlib.import_module(f"sadrl.trainers.{algo}").main(cfg)
+            if isolate:
+                last = _train_in_child(algo, run.get("config", SCRATCH_CONFIGS[algo]), overrides)
+            else:
+                last = importlib.import_module(f"sadrl.trainers.{algo}").main(cfg)
             wall = time.perf_counter() - t0
             atomic_write_text(out / "configs" / f"{_slug(label)}-seed{seed}.yaml", text)
             evals = {}
@@ -274,6 +280,23 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
     write_table(results, out / "table.md")
     _curves(out)
     return results
+
+
+def _train_in_child(algo: str, config: str, overrides: list[str]) -> dict:
+    """``sadrl.trainers.ALGO.main`` on the composed config, in a fresh (spawned) process; its last figures."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        return pool.submit(_train, algo, config, overrides).result()
+
+
+def _train(algo: str, config: str, overrides: list[str]) -> dict:
+    import importlib
+
+    from sadrl.trainers.compose import compose_config
+
+    return dict(importlib.import_module(f"sadrl.trainers.{algo}").main(compose_config(config, overrides)))
 
 
 def merge_results(path: Path, results: dict) -> None:

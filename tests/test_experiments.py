@@ -47,19 +47,20 @@ def test_a_tiny_experiment_runs_and_continues(tmp_path, monkeypatch):
     # A second call finds every run done with the same config and trains nothing.
     import sadrl.trainers.a2c as a2c
 
+    # (in this process: a run in a process of its own would train out of the patch's reach)
     monkeypatch.setattr(a2c, "main", lambda *a, **k: pytest.fail("trained again"))
-    run_experiment(str(spec), out_root=tmp_path / "results", stream=None)
+    run_experiment(str(spec), out_root=tmp_path / "results", stream=None, isolate=False)
     # An evaluation set added since is evaluated on each run's checkpoint, without training again;
     # on one clean commit, the baselines measured before are kept and only the new set's measured.
     import sadrl.experiments as experiments
 
     monkeypatch.setattr(experiments, "source_commit", lambda: "1" * 40)
-    run_experiment(str(spec), out_root=tmp_path / "results", stream=None)
+    run_experiment(str(spec), out_root=tmp_path / "results", stream=None, isolate=False)
     spec.write_text(TINY.replace("  the scenario: {set: one, split: train}",
                                  "  the scenario: {set: one, split: train}\n  its test: {set: one}"))
     measured, figures = [], experiments._figures
     monkeypatch.setattr(experiments, "_figures", lambda *a: measured.append(a[0]) or figures(*a))
-    again = run_experiment(str(spec), out_root=tmp_path / "results", stream=None)
+    again = run_experiment(str(spec), out_root=tmp_path / "results", stream=None, isolate=False)
     assert len(measured) == 1 + 3  # maintain on the new set, then the three runs' checkpoints
     assert all(r["eval"]["its test"]["scenarios"] == 1 for r in again["runs"].values())
     assert again["runs"]["A2C / seed 1"]["eval"]["the scenario"] == run["eval"]["the scenario"]
@@ -74,7 +75,7 @@ def test_a_tiny_experiment_runs_and_continues(tmp_path, monkeypatch):
 
     monkeypatch.setattr(a2c, "main", capture)
     with pytest.raises(KeyboardInterrupt):
-        run_experiment(str(spec), out_root=tmp_path / "results", stream=None, only=["A2C flat"],
+        run_experiment(str(spec), out_root=tmp_path / "results", stream=None, isolate=False, only=["A2C flat"],
                        overrides=["optim.lr=0.00123"])
     assert len(seen) == 1 and seen[0].optim.lr == 0.00123 and seen[0].hierarchy is False
 
@@ -102,7 +103,7 @@ runs:
     monkeypatch.setattr(a2c, "main", capture)
     for label in ("paper", "default run"):
         with pytest.raises(KeyboardInterrupt):
-            run_experiment(str(spec), out_root=tmp_path / "results", stream=None, only=[label])
+            run_experiment(str(spec), out_root=tmp_path / "results", stream=None, isolate=False, only=[label])
     assert [cfg.pretrain.teacher for cfg in seen] == ["none", "best-option"]  # a2c_scratch, then a2c.yaml
 
 
