@@ -279,7 +279,8 @@ def build_parser() -> argparse.ArgumentParser:
         what.add_argument("--json", default=None, help="also write the rows to this JSON file")
         what.set_defaults(func=_bench)
     ev = sub.add_parser("evaluate", help="run policies once on every scenario of sets: G and termination shares")
-    ev.add_argument("policies", nargs="+", help="maintain, random, rule-based, an option (e.g. change_right/maintain: always that one), "
+    ev.add_argument("policies", nargs="+", help="maintain, random, rule-based, search (the oracle: each scenario's "
+                                                "solving plan), an option (e.g. change_right/maintain: always that one), "
                                                 "a checkpoint .pt, or module:attribute")
     ev.add_argument("--sets", nargs="+", default=["default"], help="scenario set folders (default: the embedded set)")
     ev.add_argument("--split", default="test", help="split to evaluate (default: test)")

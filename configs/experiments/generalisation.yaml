@@ -14,17 +14,18 @@ description: >-
   vehicles replaying their recordings and again with up to four reactive followers per episode.
 # The paper's G (%), row by row against ours: its training sets had 1000 scenarios per type (A, B,
 # cut-out; "full" = all three), its real-road set 300 highD recordings, its test sets 200 per type;
-# its real-road column (highD recordings) stands beside ours of the recordings.
+# its real-road column (highD recordings, where maintain reaches 92 %) stands beside ours of all egos
+# of the test recordings (the free-flow ones are all solved by maintain).
 paper:
-  maintain: {A: 0.0, B: 0.0, cutout: 0.0, real-road (recordings): 92.0}
-  random: {A: 53.0, B: 46.0, cutout: 24.5, real-road (recordings): 64.0}
-  A only: {A: 95.5, B: 57.5, cutout: 56.5, real-road (recordings): 70.0}
-  B only: {A: 62.5, B: 69.5, cutout: 25.5, real-road (recordings): 68.0}
-  cut-out only: {A: 62.5, B: 56.0, cutout: 61.5, real-road (recordings): 68.0}
-  A + B + cut-out: {A: 74.5, B: 65.5, cutout: 54.0, real-road (recordings): 70.0}
-  real-road only: {A: 52.0, B: 61.5, cutout: 16.0, real-road (recordings): 88.0}
-  WES: {A: 86.0, B: 68.0, cutout: 60.0, real-road (recordings): 76.0}
-  WES + real-road: {A: 94.5, B: 69.5, cutout: 75.0, real-road (recordings): 82.0}
+  maintain: {A: 0.0, B: 0.0, cutout: 0.0, real-road (all egos): 92.0}
+  random: {A: 53.0, B: 46.0, cutout: 24.5, real-road (all egos): 64.0}
+  A only: {A: 95.5, B: 57.5, cutout: 56.5, real-road (all egos): 70.0}
+  B only: {A: 62.5, B: 69.5, cutout: 25.5, real-road (all egos): 68.0}
+  cut-out only: {A: 62.5, B: 56.0, cutout: 61.5, real-road (all egos): 68.0}
+  A + B + cut-out: {A: 74.5, B: 65.5, cutout: 54.0, real-road (all egos): 70.0}
+  real-road only: {A: 52.0, B: 61.5, cutout: 16.0, real-road (all egos): 88.0}
+  WES: {A: 86.0, B: 68.0, cutout: 60.0, real-road (all egos): 76.0}
+  WES + real-road: {A: 94.5, B: 69.5, cutout: 75.0, real-road (all egos): 82.0}
 sets:
   paper: {sizes: {A: [1000, 200], B: [1000, 200], cutout: [1000, 200], naturalistic: [0, 200]}, seed: 0}
   wes: {sizes: {A: [1000, 0], B: [1000, 0], cutout: [1000, 0]}, seed: 0, easy_share: 0.2}

@@ -2,12 +2,12 @@ seed: 2
 device: cpu
 threads: 2
 scenarios:
-  source: /root/.cache/sadrl/experiments/wes
+  source: /root/.cache/sadrl/experiments/wes_real-e012fd26fb
   train_split: train
   test_split: test
   kinds: null
   count: null
-  test_source: null
+  test_source: /root/.cache/sadrl/experiments/paper-d1561d4811
   stream_workers: null
 env:
   vehicle:
@@ -37,6 +37,7 @@ env:
   allow_reverse: false
   invalid_action: raise
   compile: true
+  neighbor_motion: false
   reactive:
     vehicles: 0
     switch_decel: 3.0
@@ -72,6 +73,10 @@ shield:
   enabled: true
   lead_decel: 8.0
   reaction_time: 0.1
+  stop_within_sight: false
+  max_speed: 0.0
+  cut_in_horizon: 0.0
+  return_hold: 0.0
 collector:
   frames_per_batch: 2048.0
   total_frames: 1000000.0
@@ -82,16 +87,16 @@ logger:
   backend: csv
   project: sadrl
   name: wes---real-road
-  dir: results/experiments/generalisation/runs
+  dir: /work/main/results/experiments/generalisation/runs
   window: 500
   group: null
   video: true
   video_scenario: 0
 eval:
-  interval_frames: 250000.0
+  interval_frames: 2000000.0
 checkpoint:
   interval_frames: 250000.0
-  path: results/experiments/generalisation/checkpoints/wes---real-road-seed2.pt
+  path: /work/main/results/experiments/generalisation/checkpoints/wes---real-road-seed2.pt
 resume: null
 hierarchy: true
 network:
@@ -106,3 +111,13 @@ loss:
   critic_coeff: 0.5
   critic_steps: decisions
   normalize_advantage: false
+pretrain:
+  teacher: none
+  frames: 200000.0
+  epochs: 20
+  dagger_rounds: 0
+  minibatch_size: 1024
+  lr: 0.001
+  kl_coeff: 0.0
+  label_share: 0.1
+  any_option: false

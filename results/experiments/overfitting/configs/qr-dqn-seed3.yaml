@@ -37,6 +37,7 @@ env:
   allow_reverse: false
   invalid_action: raise
   compile: false
+  neighbor_motion: false
   reactive:
     vehicles: 0
     switch_decel: 3.0
@@ -72,6 +73,10 @@ shield:
   enabled: true
   lead_decel: 8.0
   reaction_time: 0.1
+  stop_within_sight: false
+  max_speed: 0.0
+  cut_in_horizon: 0.0
+  return_hold: 0.0
 collector:
   frames_per_batch: 512.0
   total_frames: 200000.0
