@@ -24,6 +24,7 @@ before (kept under ``checkpoints/``), and the baselines measured on the same cle
 
 from __future__ import annotations
 
+import importlib
 import json
 import math
 import os
@@ -205,8 +206,6 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
     what one run holds (its training set's tensors, compiled code) is returned to the system
     before the next: at the paper's scale one process training run after run outgrows 24 GiB.
     """
-    import importlib
-
     from sadrl.bench import machine_info
     from sadrl.envs.metrics import REASONS
     from sadrl.evaluation_report import load_policy
@@ -292,8 +291,6 @@ def _train_in_child(algo: str, config: str, overrides: list[str]) -> dict:
 
 
 def _train(algo: str, config: str, overrides: list[str]) -> dict:
-    import importlib
-
     from sadrl.trainers.compose import compose_config
 
     return dict(importlib.import_module(f"sadrl.trainers.{algo}").main(compose_config(config, overrides)))
