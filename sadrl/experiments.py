@@ -41,7 +41,7 @@ __all__ = ["EXPERIMENTS", "SUITE", "load_experiment", "merge_results", "run_expe
 #: Where the experiment configs live (beside the trainers' configs, ``configs/trainers/``).
 EXPERIMENTS = Path(__file__).resolve().parent / "configs" / "experiments"
 #: The paper's experiments in the order ``sadrl experiment all`` runs them (RESULTS.md's order).
-SUITE = ("overfitting", "generalisation", "seeds", "ablation_no_hierarchy", "no_synthetic")
+SUITE = ("overfitting", "generalisation", "seeds", "ablation_no_hierarchy")
 
 
 def load_experiment(name: str) -> dict:

@@ -108,7 +108,7 @@ runs:
 
 
 def test_every_shipped_experiment_config_loads_and_a_bad_one_is_named(tmp_path, capsys):
-    for name in ("overfitting", "generalisation", "seeds", "ablation_no_hierarchy", "no_synthetic"):
+    for name in ("overfitting", "generalisation", "seeds", "ablation_no_hierarchy"):
         assert load_experiment(name)["runs"]
     bad = tmp_path / "bad.yaml"
     bad.write_text("runs: []\nevaluate: {}\nepochs: 3\n")
