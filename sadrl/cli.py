@@ -295,7 +295,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.set_defaults(func=_evaluate)
     exp = sub.add_parser("experiment", help="run (or continue) one of the paper's experiments, configs/experiments/NAME.yaml")
     exp.add_argument("name", help="overfitting, generalisation, seeds, ablation_no_hierarchy, a .yaml, "
-                                  "or all (the five in that order, each continued where it stopped)")
+                                  "or all (the four in that order, each continued where it stopped)")
     exp.add_argument("--out", default="results/experiments", help="results root (default: results/experiments)")
     exp.add_argument("--only", nargs="+", default=None, help="run only these labels")
     exp.add_argument("--override", nargs="+", default=None, metavar="KEY=VALUE",

@@ -248,29 +248,25 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
                 f"checkpoint.path={out / 'checkpoints' / f'{_slug(label)}-seed{seed}.pt'}"]
             cfg = compose_config(run.get("config", SCRATCH_CONFIGS[algo]), overrides)  # the paper's: from scratch
             text = config_text(cfg)
+            checkpoint = str(cfg.checkpoint.path)
             done = results["runs"].get(key, {})
-            if done.get("config") == text and (missing := [e for e in banks if e not in done["eval"]]) \
-                    and Path(cfg.checkpoint.path).is_file():
-                for ev_label in missing:  # an evaluation set added since: its checkpoint, evaluated
-                    done["eval"][ev_label] = _figures(*load_policy(str(cfg.checkpoint.path), banks[ev_label][0]),
-                                                      banks[ev_label])
-                save()
-            if done.get("config") == text and all(e in done["eval"] for e in banks):
-                continue  # done before with this config
+            if done.get("config") == text:  # done before with this config
+                missing = [e for e in banks if e not in done["eval"]]
+                if missing and Path(checkpoint).is_file():  # evaluation sets added since: on its checkpoint
+                    done["eval"].update({e: _figures(*load_policy(checkpoint, banks[e][0]), banks[e]) for e in missing})
+                    save()
+                    missing = []
+                if not missing:
+                    continue
             if stream:
                 stream.write(f"== {spec['name']}: {key} ({algo})\n")
             for old in (out / "runs").glob(f"{_slug(label)}__seed{seed}__*"):  # logs of an older config
                 shutil.rmtree(old, ignore_errors=True)
             t0 = time.perf_counter()
-            if isolate:
-                last = _train_in_child(algo, run.get("config", SCRATCH_CONFIGS[algo]), overrides)
-            else:
-                last = importlib.import_module(f"sadrl.trainers.{algo}").main(cfg)
+            last = _train_in_child(algo, cfg) if isolate else _train(algo, cfg)
             wall = time.perf_counter() - t0
             atomic_write_text(out / "configs" / f"{_slug(label)}-seed{seed}.yaml", text)
-            evals = {}
-            for ev_label, bank in banks.items():
-                evals[ev_label] = _figures(*load_policy(str(cfg.checkpoint.path), bank[0]), bank)
+            evals = {e: _figures(*load_policy(checkpoint, bank[0]), bank) for e, bank in banks.items()}
             results["runs"][key] = {"label": label, "algo": algo, "seed": seed, "frames": int(last["frames"]),
                                     "wall_s": wall, "commit": commit, "config": text, "eval": evals,
                                     "train_shares": {r: last[f"train/share_{r}"] for r in REASONS
@@ -281,19 +277,18 @@ def run_experiment(name: str, out_root: str | os.PathLike = "results/experiments
     return results
 
 
-def _train_in_child(algo: str, config: str, overrides: list[str]) -> dict:
-    """``sadrl.trainers.ALGO.main`` on the composed config, in a fresh (spawned) process; its last figures."""
+def _train_in_child(algo: str, cfg) -> dict:
+    """:func:`_train` in a fresh (spawned) process."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
     with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
-        return pool.submit(_train, algo, config, overrides).result()
+        return pool.submit(_train, algo, cfg).result()
 
 
-def _train(algo: str, config: str, overrides: list[str]) -> dict:
-    from sadrl.trainers.compose import compose_config
-
-    return dict(importlib.import_module(f"sadrl.trainers.{algo}").main(compose_config(config, overrides)))
+def _train(algo: str, cfg) -> dict:
+    """``sadrl.trainers.ALGO.main`` on the composed config ``cfg``; its last figures."""
+    return dict(importlib.import_module(f"sadrl.trainers.{algo}").main(cfg))
 
 
 def merge_results(path: Path, results: dict) -> None:
