@@ -64,8 +64,8 @@ def commits(results: dict) -> str:
     runs = sorted({r.get("commit") or "not recorded" for r in results.get("runs", {}).values()})
     base = results.get("baselines_commit") or "not recorded"
     short = lambda c: c if c == "not recorded" else c[:7] + ("+dirty" if c.endswith("+dirty") else "")  # noqa: E731
-    return (f"Commit of the runs: {', '.join(short(c) for c in runs) or 'none'}; of the baselines: {short(base)}"
-            " (`not recorded`: runs older than the commit record).")
+    unrecorded = " (`not recorded`: runs older than the commit record)" if "not recorded" in [*runs, base] else ""
+    return f"Commit of the runs: {', '.join(short(c) for c in runs) or 'none'}; of the baselines: {short(base)}{unrecorded}."
 
 
 def section(folder: Path) -> str:
@@ -104,12 +104,11 @@ def render(root: Path = ROOT / "results" / "experiments") -> tuple[str, int]:
              "arXiv:2506.23023 (2025). Every number states its test scenarios, frames, "
              "wall time, seeds and machine. The paper's figures beside ours come from each experiment's config "
              "(`configs/experiments/NAME.yaml`, its `paper:` entry); where the paper's number for a policy is "
-             "not given, only ours is shown. Each section states its sets: the generalisation table is at the "
-             "paper's scale (1000 training and 200 test scenarios per synthetic type, ten seeds per row); the "
-             "experiments on the embedded default set have small test splits (10 scenarios per type; 1 in the "
-             "overfitting test), where a difference of one or two scenarios is noise. Compare the large test sets, "
-             "the fresh sets (built with a seed used nowhere else) and the recordings, "
-             "with G's 95 % interval beside each figure.", ""]
+             "not given, only ours is shown. Each section states its sets: the generalisation table and the "
+             "algorithm comparison are at the paper's scale (1000 training and 200 test scenarios per synthetic "
+             "type, ten seeds per row, 10^6 frames per run); the overfitting test and the continuous-control "
+             "ablation train and test on one scenario, as the paper does, with ten seeds per row. Every figure "
+             "stands with G's 95 % interval; the fresh sets are built with a seed used nowhere else.", ""]
     if missing:
         parts += ["Not run yet: " + ", ".join(f"`{n}`" for n in missing) + ".", ""]
     parts += [section(f) for f in done]

@@ -1,13 +1,16 @@
 seed: 0
 device: cpu
-threads: 1
+threads: 2
 scenarios:
-  source: default
+  source: /root/.cache/sadrl/experiments/paper-d1561d4811
   train_split: train
   test_split: test
-  kinds: null
+  kinds:
+  - A
+  - B
+  - cutout
   count: null
-  test_source: null
+  test_source: /root/.cache/sadrl/experiments/paper-d1561d4811
   stream_workers: null
 env:
   vehicle:
@@ -37,6 +40,7 @@ env:
   allow_reverse: false
   invalid_action: raise
   compile: true
+  neighbor_motion: false
   reactive:
     vehicles: 0
     switch_decel: 3.0
@@ -72,6 +76,10 @@ shield:
   enabled: true
   lead_decel: 8.0
   reaction_time: 0.1
+  stop_within_sight: false
+  max_speed: 0.0
+  cut_in_horizon: 0.0
+  return_hold: 0.0
 collector:
   frames_per_batch: 2048.0
   total_frames: 1000000.0
@@ -88,7 +96,7 @@ logger:
   video: true
   video_scenario: 0
 eval:
-  interval_frames: 250000.0
+  interval_frames: 2000000.0
 checkpoint:
   interval_frames: 250000.0
   path: /work/main/results/experiments/seeds/checkpoints/a2c-seed0.pt
@@ -113,3 +121,6 @@ pretrain:
   dagger_rounds: 0
   minibatch_size: 1024
   lr: 0.001
+  kl_coeff: 0.0
+  label_share: 0.1
+  any_option: false
