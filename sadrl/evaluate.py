@@ -155,6 +155,7 @@ def evaluate_policies(
     device: torch.device | str | None = None,
     deterministic: bool = True,
     progress: Callable[[int], None] | None = None,
+    on_step: Callable | None = None,
 ) -> list[EvalResult]:
     """Run several high-level policies once on every scenario of ``bank``, in one batch on one env.
 
@@ -172,6 +173,9 @@ def evaluate_policies(
         batch_size: rows run at once.
         config, options, shield, device, deterministic: as for :func:`evaluate`.
         progress: hears ``progress(k)`` as ``k`` more episodes end (``len(policies) * S`` in all).
+        on_step: hears ``on_step(env, rows, t, td)`` after each step (``rows``: each sub-env's row,
+            policy ``p`` on scenario ``s`` being row ``p * S + s``; ``t``: the step within the
+            episode; ``td``: what the step returned), e.g. a :class:`~sadrl.watch.EpisodeRecorder`.
 
     Returns:
         One :class:`EvalResult` per policy, in order.
@@ -191,17 +195,18 @@ def evaluate_policies(
         mux.rows, rule.period = rows[chunk], periods[rows[chunk]]
 
     result = _run_rows(env, run, bank, torch.arange(S, device=dev).repeat(P), config=config,
-                       deterministic=deterministic, progress=progress, select=select)
+                       deterministic=deterministic, progress=progress, select=select, on_step=on_step)
     return [result.subset(slice(i * S, (i + 1) * S)) for i in range(P)]
 
 
 def _run_rows(env, run, bank: ScenarioBank, scenarios: Tensor, *, hierarchical: bool = True,
               config: HighwayConfig | None = None, deterministic: bool = True,
               progress: Callable[[int], None] | None = None,
-              select: Callable[[Tensor], None] | None = None) -> EvalResult:
+              select: Callable[[Tensor], None] | None = None, on_step: Callable | None = None) -> EvalResult:
     """One episode of each row, row ``r`` on scenario ``scenarios[r]``, ``env.batch_size`` rows at a time.
 
-    ``select(chunk)`` hears the row indices of each batch (padded by repeating its last row) before it runs.
+    ``select(chunk)`` hears the row indices of each batch (padded by repeating its last row) before
+    it runs, ``on_step(env, chunk, t, td)`` each step's result.
     """
     R, B, dev = len(scenarios), env.batch_size[0], env.device
     codes = torch.zeros(R, dtype=torch.long, device=dev)
@@ -227,6 +232,8 @@ def _run_rows(env, run, bank: ScenarioBank, scenarios: Tensor, *, hierarchical: 
             fault = torch.zeros(B, dtype=torch.bool, device=dev)
             for t in range(limit):
                 td = env.step(run(td))
+                if on_step is not None:
+                    on_step(env, chunk, t, td)
                 nxt = td["next"]
                 ended = nxt["done"].reshape(B) & (code == 0)
                 code = torch.where(ended, nxt["termination"].reshape(B), code)

@@ -30,11 +30,12 @@ def write_video(frames: list[np.ndarray], path: str | os.PathLike, fps: float = 
     if suffix == ".gif":
         from PIL import Image
 
-        images = [Image.fromarray(np.asarray(f, dtype=np.uint8)) for f in frames]
+        arrays = [np.asarray(f, dtype=np.uint8) for f in frames]
+        images = _shared_palette(arrays)
+        # Frame time in ms (GIFs count in hundredths of a second).
         buf = io.BytesIO()
-        # An adaptive palette per frame; frame time in ms (GIFs count in hundredths of a second).
         images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], loop=0,
-                       duration=max(20, int(round(1000.0 / fps))), optimize=True)
+                       duration=max(20, int(round(1000.0 / fps))), optimize=images[0].mode != "P")
         return atomic_write_bytes(path, buf.getvalue())
     if suffix == ".mp4":
         try:
@@ -48,3 +49,25 @@ def write_video(frames: list[np.ndarray], path: str | os.PathLike, fps: float = 
             clip.write_videofile(str(part), codec="libx264", audio=False, logger=None)
             return atomic_write_bytes(path, part.read_bytes())
     raise ValueError(f"{path}: unknown video format {suffix!r}; expected one of {', '.join(VIDEO_SUFFIXES)}")
+
+
+def _shared_palette(frames: list[np.ndarray]):
+    """The frames as Pillow images: with one exact palette where they hold 256 colours or fewer
+    between them (lossless, and a tenth of the time of a palette fitted per frame), else as RGB
+    images that the GIF writer fits a palette to, frame by frame."""
+    from PIL import Image
+
+    stacked = np.concatenate([f.reshape(-1, 3) for f in frames])[None]
+    colours = Image.fromarray(stacked).getcolors(maxcolors=256)
+    if colours is None:
+        return [Image.fromarray(f) for f in frames]
+    rgb = np.array([c for _, c in colours], dtype=np.int64)
+    keys = np.sort((rgb[:, 0] << 16) | (rgb[:, 1] << 8) | rgb[:, 2])
+    palette = np.stack([keys >> 16, (keys >> 8) & 255, keys & 255], 1).astype(np.uint8).ravel().tolist()
+    images = []
+    for f in frames:
+        index = np.searchsorted(keys, (f[..., 0].astype(np.int64) << 16) | (f[..., 1].astype(np.int64) << 8) | f[..., 2])
+        image = Image.frombytes("P", (f.shape[1], f.shape[0]), index.astype(np.uint8).tobytes())
+        image.putpalette(palette)
+        images.append(image)
+    return images

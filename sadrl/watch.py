@@ -21,7 +21,7 @@ from sadrl.envs.render import FrameRenderer, FrameStyle, ego_pose
 from sadrl.modules.options import LATERAL, LONGITUDINAL, NUM_OPTIONS, OPTIONS, OptionConfig
 from sadrl.modules.shield import ShieldConfig
 
-__all__ = ["ego_pose", "option_text", "record_episodes", "tile"]
+__all__ = ["EpisodeRecorder", "ego_pose", "option_text", "record_episodes", "tile"]
 
 
 def option_text(option: int, mask: torch.Tensor | None, intervened: bool, interventions: int) -> str:
@@ -33,6 +33,54 @@ def option_text(option: int, mask: torch.Tensor | None, intervened: bool, interv
         parts.append("allowed " + " ".join(f"{'KLR'[k]}:{bits[k * n:(k + 1) * n]}" for k in range(len(LATERAL))))
     parts.append(f"shield {interventions}" + (" (replaced)" if intervened else ""))
     return " | ".join(parts)
+
+
+class EpisodeRecorder:
+    """Draws the episodes of some rows of a batched run as it steps, from the first state to the last.
+
+    Call it after every ``env.step`` with the env, the row index of each sub-env (a padded batch
+    may repeat a row: its first sub-env is drawn), the step's index within the episode and the
+    tensordict the step returned; every ``every``-th step is drawn, and the last.
+
+    Args:
+        bank: the scenarios.
+        rows: for each row to draw, its scenario (an index into ``bank``).
+        config: the env's config (the ego's dimensions).
+    """
+
+    def __init__(self, bank: ScenarioBank, rows: dict[int, int], config: HighwayConfig,
+                 style: FrameStyle | None = None, every: int = 1):
+        self.config, self.every = config, every
+        self.renderers = {r: FrameRenderer(bank, k, style) for r, k in rows.items()}
+        self.frames: dict[int, list[np.ndarray]] = {r: [] for r in rows}
+        self.ended = dict.fromkeys(rows, "")
+        self._where: dict[int, int] = {}
+
+    @property
+    def done(self) -> bool:
+        return all(self.ended.values())
+
+    def __call__(self, env, rows: torch.Tensor, step: int, td) -> None:
+        if step == 0:  # a new batch: where the recorded rows are in it
+            self._where = {}
+            for i, r in enumerate(rows.tolist()):
+                if r in self.renderers and not self.ended[r]:
+                    self._where.setdefault(r, i)
+        base, nxt = getattr(env, "base_env", env), td["next"]
+        mask = td.get("action_mask", None)
+        for r, i in self._where.items():
+            if self.ended[r]:
+                continue
+            text = option_text(nxt["executed_option"][i], None if mask is None else mask[i],
+                               bool(nxt["shield_intervened"][i]), int(nxt["shield_interventions"][i]))
+            draw = self.renderers[r].frame
+            if step % self.every == 0:
+                self.frames[r].append(draw(int(td["state", "t"][i]), ego_pose(td["state"], i, self.config), text,
+                                           base.moved_vehicles(td["state"], i)))
+            if bool(nxt["done"][i]):
+                self.ended[r] = Termination(int(nxt["termination"][i])).label
+                self.frames[r].append(draw(int(nxt["state", "t"][i]), ego_pose(nxt["state"], i, self.config),
+                                           f"{text} | {self.ended[r].upper()}", base.moved_vehicles(nxt["state"], i)))
 
 
 @torch.no_grad()
@@ -56,34 +104,19 @@ def record_episodes(policy: TensorDictModuleBase, bank: ScenarioBank, scenarios:
     run = hierarchical_policy(policy, pilot)
     base = getattr(env, "base_env", env)
     base.fix_scenarios(torch.as_tensor(scenarios, dtype=torch.long, device=env.device))
-    renderers = [FrameRenderer(bank, k, style) for k in scenarios]
-    frames: list[list[np.ndarray]] = [[] for _ in scenarios]
-    ended = [""] * B
+    recorder = EpisodeRecorder(bank, dict(enumerate(scenarios)), config, style, every)
+    rows = torch.arange(B)
     mode = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
     with set_exploration_type(mode):
         td = env.reset()
         for step in range(int(bank.horizon.max()) + 1):
             td = env.step(run(td))
-            nxt = td["next"]
-            for i in range(B):
-                if ended[i]:
-                    continue
-                mask = td.get("action_mask", None)
-                text = option_text(nxt["executed_option"][i], None if mask is None else mask[i],
-                                   bool(nxt["shield_intervened"][i]), int(nxt["shield_interventions"][i]))
-                if step % every == 0:
-                    frames[i].append(renderers[i].frame(int(td["state", "t"][i]), ego_pose(td["state"], i, config),
-                                                        text, base.moved_vehicles(td["state"], i)))
-                if bool(nxt["done"][i]):
-                    reason = Termination(int(nxt["termination"][i])).label
-                    ended[i] = reason
-                    frames[i].append(renderers[i].frame(int(nxt["state", "t"][i]), ego_pose(nxt["state"], i, config),
-                                                        f"{text} | {reason.upper()}", base.moved_vehicles(nxt["state"], i)))
-            if all(ended):
+            recorder(env, rows, step, td)
+            if recorder.done:
                 break
             td = step_mdp(td, keep_other=True)
     base.fix_scenarios(None)
-    return frames, [e or "running" for e in ended]
+    return [recorder.frames[i] for i in range(B)], [recorder.ended[i] or "running" for i in range(B)]
 
 
 def tile(episodes: list[list[np.ndarray]], columns: int | None = None) -> list[np.ndarray]:

@@ -49,6 +49,29 @@ def test_a_gif_has_every_frame(tmp_path):
         assert np.asarray(im.convert("RGB"))[0, 0, 0] == 120
 
 
+def test_a_gif_of_at_most_256_colours_keeps_every_pixel(tmp_path):
+    palette = np.random.default_rng(0).integers(0, 256, size=(200, 3), dtype=np.uint8)
+    picks = np.random.default_rng(1).integers(0, 200, size=(6, 30, 40))
+    frames = [palette[p] for p in picks]
+    path = write_video(frames, tmp_path / "v.gif", fps=10)
+    with Image.open(path) as im:
+        assert im.n_frames == 6
+        for k, frame in enumerate(frames):
+            im.seek(k)
+            assert np.array_equal(np.asarray(im.convert("RGB")), frame)
+
+
+def test_a_gif_of_more_colours_stays_close_to_its_frames(tmp_path):
+    ramp = np.arange(64 * 64, dtype=np.int64).reshape(64, 64)  # 4096 colours
+    frames = [np.stack([ramp % 256, (ramp // 16 + 40 * k) % 256, np.full_like(ramp, 9 * k)], -1).astype(np.uint8)
+              for k in range(3)]
+    path = write_video(frames, tmp_path / "v.gif", fps=10)
+    with Image.open(path) as im:
+        assert im.n_frames == 3
+        im.seek(2)
+        assert np.abs(np.asarray(im.convert("RGB")).astype(int) - frames[2]).mean() < 8
+
+
 def test_an_unknown_video_format_is_refused(tmp_path):
     with pytest.raises(ValueError, match="unknown video format '.avi'"):
         write_video([np.zeros((2, 2, 3), np.uint8)], tmp_path / "v.avi")
@@ -96,3 +119,24 @@ def test_an_mp4_has_every_frame(tmp_path):
     with moviepy.VideoFileClip(str(path)) as clip:
         assert clip.fps == 10 and round(clip.duration * clip.fps) == 6
         assert abs(int(clip.get_frame(0.35)[8, 8, 0]) - 120) < 12  # frame 3, lossy codec
+
+
+def test_the_training_tests_video_is_the_episode_watch_draws():
+    """The video drawn from the test batch's greedy row is the episode of that policy played alone."""
+    from sadrl.modules.hierarchy import make_env
+    from sadrl.modules.networks import make_option_actor
+    from sadrl.trainers.compose import compose_config, typed
+    from sadrl.trainers.config import A2CConfig
+    from sadrl.trainers.evaluation import EVERY, test_figures, test_settings
+    from sadrl.trainers.setup import scenario_banks
+
+    cfg = typed(compose_config("a2c_scratch", ["logger.video_scenario=3", "env.batch_size=16"]), A2CConfig)
+    _, test = scenario_banks(cfg.scenarios)
+    torch.manual_seed(0)
+    actor = make_option_actor(make_env(test, batch_size=2)[0], (16,))
+    _, greedy, video = test_figures(actor, test, cfg, video=True)
+    (alone,), (ended,) = record_episodes(actor, test, [3], every=EVERY, **test_settings(cfg))
+    assert len(video) == len(alone) == -(-int(greedy.steps[3]) // EVERY) + 1
+    assert all(np.array_equal(a, b) for a, b in zip(video, alone))
+    assert ended == list(greedy.shares)[int(greedy.codes[3]) - 1]
+    assert test_figures(actor, test, cfg)[2] is None

@@ -13,7 +13,10 @@ from sadrl.trainers.config import TrainerConfig
 if TYPE_CHECKING:
     from sadrl.evaluate import EvalResult
 
-__all__ = ["crossed", "test_due", "test_figures", "test_settings", "random_state_kept"]
+__all__ = ["EVERY", "crossed", "test_due", "test_figures", "test_settings", "random_state_kept"]
+
+#: The test episode's video keeps every this many simulator steps (0.1 s each): smaller files.
+EVERY = 2
 
 
 def crossed(before: int, after: int, every: int) -> bool:
@@ -39,30 +42,45 @@ def random_state_kept(cfg: TrainerConfig):
     return torch.random.fork_rng(devices=[device] if device.type == "cuda" else [])
 
 
-def test_figures(policy, bank: ScenarioBank, cfg: TrainerConfig, hierarchical: bool = True) -> tuple[dict, EvalResult]:
+def test_figures(policy, bank: ScenarioBank, cfg: TrainerConfig, hierarchical: bool = True,
+                 video: bool = False) -> tuple[dict, EvalResult, list | None]:
     """The test split's figures for the high-level ``policy`` with the run's env, options and shield:
     greedy under ``test/`` (``test/share/goal_reached`` is G) and with the policy sampling under
-    ``test/sampled/``; and the greedy evaluation's result (per scenario).
+    ``test/sampled/``; the greedy evaluation's result (per scenario); and with ``video`` (and the
+    hierarchy) the frames of the greedy episode on test scenario ``cfg.logger.video_scenario``,
+    every :data:`EVERY`-th step (else None).
 
     With the hierarchy both run in one batch (:func:`~sadrl.evaluate.evaluate_policies`: the
-    greedy rows and the sampling rows side by side, ``2 x`` the split's scenarios). The sampling
-    draws from a copy of torch's random state, so that a test leaves the training's random stream
-    as it was: a run trains the same whatever its tests (their interval, the split, how they run).
+    greedy rows and the sampling rows side by side, ``2 x`` the split's scenarios), and the video is
+    drawn from that batch's greedy row as it steps. The sampling draws from a copy of torch's random
+    state, so that a test leaves the training's random stream as it was: a run trains the same
+    whatever its tests (their interval, the split, how they run).
     """
+    settings = test_settings(cfg)
+    recorder = None
+    if video and hierarchical:
+        from sadrl.evaluate import observing
+        from sadrl.watch import EpisodeRecorder
+
+        k = cfg.logger.video_scenario
+        if k >= bank.batch_size[0]:
+            raise ValueError(f"config: logger.video_scenario={k}, but the test split has {bank.batch_size[0]} scenarios")
+        recorder = EpisodeRecorder(bank, {k: k}, observing(settings["config"], [policy]), every=EVERY)
     with random_state_kept(cfg):
-        results = _results(policy, bank, cfg, hierarchical, test_settings(cfg))
+        results = _results(policy, bank, cfg, hierarchical, settings, recorder)
     out = {}
     for prefix, result in zip(("test/", "test/sampled/"), results):
         out.update({f"{prefix}{k}": v for k, v in result.summary().items()})
-    return out, results[0]
+    return out, results[0], None if recorder is None else recorder.frames[cfg.logger.video_scenario]
 
 
-def _results(policy, bank: ScenarioBank, cfg: TrainerConfig, hierarchical: bool, settings: dict) -> list[EvalResult]:
+def _results(policy, bank: ScenarioBank, cfg: TrainerConfig, hierarchical: bool, settings: dict,
+             recorder=None) -> list[EvalResult]:
     from sadrl.evaluate import evaluate, evaluate_policies
     from sadrl.modules.baselines import Sampled
 
     if hierarchical:
         return evaluate_policies([policy, Sampled(policy)], bank, batch_size=max(cfg.env.batch_size, 2 * len(bank)),
-                                 **settings)
+                                 on_step=recorder, **settings)
     return [evaluate(policy, bank, batch_size=cfg.env.batch_size, hierarchical=False, deterministic=d, **settings)
             for d in (True, False)]

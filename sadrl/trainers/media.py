@@ -16,16 +16,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from sadrl.envs.bank import ScenarioBank
 from sadrl.envs.metrics import REASONS
 from sadrl.evaluate import EvalResult
-from sadrl.trainers.config import LoggerBackend, TrainerConfig
-from sadrl.trainers.evaluation import random_state_kept, test_settings
+from sadrl.trainers.config import LoggerBackend
+from sadrl.trainers.evaluation import EVERY
 
-__all__ = ["EVERY", "by_type", "episode_frames", "log_test_media"]
+__all__ = ["by_type", "log_test_media"]
 
-#: The episode's video keeps every this many simulator steps (0.1 s each): smaller files.
-EVERY = 2
 _COLUMNS = ["type", "scenarios", "G", *(f"share_{r}" for r in REASONS if r != "goal_reached"), "at_fault_collision"]
 
 
@@ -42,28 +39,14 @@ def by_type(result: EvalResult, kinds: list[str]) -> list[list]:
     return rows
 
 
-def episode_frames(policy, bank: ScenarioBank, cfg: TrainerConfig) -> list[np.ndarray]:
-    """The greedy episode of ``policy`` on test scenario ``cfg.logger.video_scenario``, every :data:`EVERY`-th
-    frame; torch's random state is left as it was (the training run does not change)."""
-    from sadrl.watch import record_episodes
-
-    k = cfg.logger.video_scenario
-    if k >= bank.batch_size[0]:
-        raise ValueError(f"config: logger.video_scenario={k}, but the test split has {bank.batch_size[0]} scenarios")
-    with random_state_kept(cfg):
-        episodes, _ = record_episodes(policy, bank, [k], every=EVERY, **test_settings(cfg))
-    return episodes[0]
-
-
-def log_test_media(logger, run: dict, frames: int, policy, bank: ScenarioBank, kinds: list[str], result: EvalResult,
-                   cfg: TrainerConfig, hierarchical: bool = True) -> None:
+def log_test_media(logger, run: dict, frames: int, kinds: list[str], result: EvalResult,
+                   video: list[np.ndarray] | None) -> None:
     """Log the test at ``frames``: the table of the greedy ``result`` per scenario type (``kinds``: the
-    type of each scenario of ``bank``) and, with ``logger.video`` and the hierarchy, the episode of
-    ``policy`` on the test scenario ``logger.video_scenario``. Nothing without a logger."""
+    type of each scenario of the test split) and the ``video`` of a test episode, if any
+    (:func:`~sadrl.trainers.evaluation.test_figures` draws it). Nothing without a logger."""
     if logger is None:
         return
     rows = by_type(result, kinds)
-    video = episode_frames(policy, bank, cfg) if cfg.logger.video and hierarchical else None
     from sadrl.video import write_video
 
     fps = 10.0 / EVERY

@@ -108,9 +108,10 @@ def main(cfg: DictConfig | PPOConfig) -> dict:
         stats.update(batch)
         log = {"frames": frames, **progress.rates(frames), **scalars, **stats.summary()}
         if test_due(before, frames, cfg):
-            figures, greedy = test_figures(actor, test_bank, cfg, hierarchical=cfg.hierarchy)
+            figures, greedy, video = test_figures(actor, test_bank, cfg, cfg.hierarchy,
+                                                 video=logger is not None and cfg.logger.video)
             log.update(figures)
-            log_test_media(logger, run, frames, actor, test_bank, test_types, greedy, cfg, cfg.hierarchy)
+            log_test_media(logger, run, frames, test_types, greedy, video)
         log_metrics(logger, log)
         progress.show(log)
         if crossed(before, frames, cfg.checkpoint.interval_frames):

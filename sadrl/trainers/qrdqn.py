@@ -103,9 +103,9 @@ def main(cfg: DictConfig | QRDQNConfig) -> dict:
         log = {"frames": frames, **progress.rates(frames), **scalars, "train/epsilon": float(explore.eps),
                **stats.summary()}
         if test_due(before, frames, cfg):
-            figures, greedy = test_figures(qnet, test_bank, cfg)
+            figures, greedy, video = test_figures(qnet, test_bank, cfg, video=logger is not None and cfg.logger.video)
             log.update(figures)
-            log_test_media(logger, run, frames, qnet, test_bank, test_types, greedy, cfg, True)
+            log_test_media(logger, run, frames, test_types, greedy, video)
         log_metrics(logger, log)
         progress.show(log)
         if crossed(before, frames, cfg.checkpoint.interval_frames):

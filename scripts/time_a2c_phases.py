@@ -1,0 +1,76 @@
+"""Where the wall time of an A2C run goes, by timers around the trainer's phases (no profiler).
+
+    python scripts/time_a2c_phases.py [KEY=VALUE ...]     (overrides of ``a2c_scratch``)
+
+Runs ``sadrl.trainers.a2c`` with ``--config-name a2c_scratch`` and the overrides in this process
+and prints, with the machine, the load average and the command, the imports' time, the run's wall
+time and the time spent in each of: loading the sets, building the env, building the collector
+(compiling the env core, the pilot and the shield), the test evaluations (``test_figures``), their
+media (``log_test_media``, the GIF inside it) and checkpoints. The rest is collecting and updating.
+The code measured is the ``sadrl`` this script imports (``PYTHONPATH=CHECKOUT`` times another one).
+Not a test.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import sys
+import time
+
+T0 = time.perf_counter()
+
+
+def main() -> int:
+    os.environ.setdefault("WANDB_MODE", "offline")
+    import sadrl
+    import sadrl.trainers.a2c as a2c
+    import sadrl.trainers.checkpoints as checkpoints
+    import sadrl.trainers.evaluation as evaluation
+    import sadrl.trainers.media as media
+    import sadrl.trainers.setup as setup
+    import sadrl.video as video
+    from sadrl.bench import machine_info
+    from sadrl.trainers.compose import compose_config
+
+    imports = time.perf_counter() - T0
+    spent: dict[str, float] = {}
+
+    def timed(module, name: str) -> None:
+        fn = getattr(module, name)
+
+        @functools.wraps(fn)
+        def wrapper(*args, **kwargs):
+            start = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent[name] = spent.get(name, 0.0) + time.perf_counter() - start
+
+        for holder in (module, a2c):  # the trainer holds its own names of what it imported
+            if getattr(holder, name, None) is fn:
+                setattr(holder, name, wrapper)
+
+    for module, name in [(setup, "scenario_banks"), (setup, "train_env"), (setup, "make_collector"),
+                         (evaluation, "test_figures"), (media, "log_test_media"), (video, "write_video"),
+                         (checkpoints, "save_checkpoint")]:
+        timed(module, name)
+    cfg = compose_config("a2c_scratch", sys.argv[1:])
+    load = os.getloadavg()[0]
+    start = time.perf_counter()
+    a2c.main(cfg)
+    run = time.perf_counter() - start
+    info = machine_info(cfg.device)
+    print(f"code: {os.path.dirname(os.path.dirname(sadrl.__file__))}")
+    print(f"machine: {info['cpu']}, {info['cores']} cores, torch {info['torch']}; load before {load:.2f}")
+    print(f"command: python scripts/time_a2c_phases.py {' '.join(sys.argv[1:])}")
+    print(f"imports {imports:6.2f} s")
+    print(f"the run {run:6.2f} s, of which:")
+    for name, seconds in spent.items():
+        print(f"  {name:<16} {seconds:6.2f} s")
+    print(f"in all  {time.perf_counter() - T0:6.2f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
