@@ -61,13 +61,18 @@ def _shared_palette(frames: list[np.ndarray]):
     colours = Image.fromarray(stacked).getcolors(maxcolors=256)
     if colours is None:
         return [Image.fromarray(f) for f in frames]
-    rgb = np.array([c for _, c in colours], dtype=np.int64)
-    keys = np.sort((rgb[:, 0] << 16) | (rgb[:, 1] << 8) | rgb[:, 2])
+    keys = np.sort(_packed(np.array([c for _, c in colours])))
     palette = np.stack([keys >> 16, (keys >> 8) & 255, keys & 255], 1).astype(np.uint8).ravel().tolist()
     images = []
     for f in frames:
-        index = np.searchsorted(keys, (f[..., 0].astype(np.int64) << 16) | (f[..., 1].astype(np.int64) << 8) | f[..., 2])
+        index = np.searchsorted(keys, _packed(f))
         image = Image.frombytes("P", (f.shape[1], f.shape[0]), index.astype(np.uint8).tobytes())
         image.putpalette(palette)
         images.append(image)
     return images
+
+
+def _packed(rgb: np.ndarray) -> np.ndarray:
+    """``(..., 3)`` colours as one int64 each, ``r << 16 | g << 8 | b``."""
+    rgb = rgb.astype(np.int64)
+    return (rgb[..., 0] << 16) | (rgb[..., 1] << 8) | rgb[..., 2]

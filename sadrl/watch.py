@@ -45,12 +45,10 @@ class EpisodeRecorder:
     Args:
         bank: the scenarios.
         rows: for each row to draw, its scenario (an index into ``bank``).
-        config: the env's config (the ego's dimensions).
     """
 
-    def __init__(self, bank: ScenarioBank, rows: dict[int, int], config: HighwayConfig,
-                 style: FrameStyle | None = None, every: int = 1):
-        self.config, self.every = config, every
+    def __init__(self, bank: ScenarioBank, rows: dict[int, int], style: FrameStyle | None = None, every: int = 1):
+        self.every = every
         self.renderers = {r: FrameRenderer(bank, k, style) for r, k in rows.items()}
         self.frames: dict[int, list[np.ndarray]] = {r: [] for r in rows}
         self.ended = dict.fromkeys(rows, "")
@@ -67,7 +65,7 @@ class EpisodeRecorder:
                 if r in self.renderers and not self.ended[r]:
                     self._where.setdefault(r, i)
         base, nxt = getattr(env, "base_env", env), td["next"]
-        mask = td.get("action_mask", None)
+        config, mask = base.config, td.get("action_mask", None)
         for r, i in self._where.items():
             if self.ended[r]:
                 continue
@@ -75,11 +73,11 @@ class EpisodeRecorder:
                                bool(nxt["shield_intervened"][i]), int(nxt["shield_interventions"][i]))
             draw = self.renderers[r].frame
             if step % self.every == 0:
-                self.frames[r].append(draw(int(td["state", "t"][i]), ego_pose(td["state"], i, self.config), text,
+                self.frames[r].append(draw(int(td["state", "t"][i]), ego_pose(td["state"], i, config), text,
                                            base.moved_vehicles(td["state"], i)))
             if bool(nxt["done"][i]):
                 self.ended[r] = Termination(int(nxt["termination"][i])).label
-                self.frames[r].append(draw(int(nxt["state", "t"][i]), ego_pose(nxt["state"], i, self.config),
+                self.frames[r].append(draw(int(nxt["state", "t"][i]), ego_pose(nxt["state"], i, config),
                                            f"{text} | {self.ended[r].upper()}", base.moved_vehicles(nxt["state"], i)))
 
 
@@ -104,7 +102,7 @@ def record_episodes(policy: TensorDictModuleBase, bank: ScenarioBank, scenarios:
     run = hierarchical_policy(policy, pilot)
     base = getattr(env, "base_env", env)
     base.fix_scenarios(torch.as_tensor(scenarios, dtype=torch.long, device=env.device))
-    recorder = EpisodeRecorder(bank, dict(enumerate(scenarios)), config, style, every)
+    recorder = EpisodeRecorder(bank, dict(enumerate(scenarios)), style, every)
     rows = torch.arange(B)
     mode = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
     with set_exploration_type(mode):

@@ -59,13 +59,12 @@ def test_figures(policy, bank: ScenarioBank, cfg: TrainerConfig, hierarchical: b
     settings = test_settings(cfg)
     recorder = None
     if video and hierarchical:
-        from sadrl.evaluate import observing
         from sadrl.watch import EpisodeRecorder
 
         k = cfg.logger.video_scenario
         if k >= bank.batch_size[0]:
             raise ValueError(f"config: logger.video_scenario={k}, but the test split has {bank.batch_size[0]} scenarios")
-        recorder = EpisodeRecorder(bank, {k: k}, observing(settings["config"], [policy]), every=EVERY)
+        recorder = EpisodeRecorder(bank, {k: k}, every=EVERY)
     with random_state_kept(cfg):
         results = _results(policy, bank, cfg, hierarchical, settings, recorder)
     out = {}
