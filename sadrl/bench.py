@@ -13,7 +13,24 @@ from sadrl.envs.config import HighwayConfig
 from sadrl.envs.highway import HighwayEnv
 from sadrl.scenarios.builders import random_traffic_bank
 
-__all__ = ["machine_info", "cold_and_warm", "bench_env", "bench_stack"]
+__all__ = ["Timer", "machine_info", "cold_and_warm", "bench_env", "bench_stack"]
+
+
+class Timer:
+    """Accumulates the wall time of calls to a wrapped callable."""
+
+    def __init__(self):
+        self.seconds, self.calls = 0.0, 0
+
+    def wrap(self, fn):
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.seconds += time.perf_counter() - t0
+                self.calls += 1
+        return timed
 
 
 def machine_info(device: str) -> dict:

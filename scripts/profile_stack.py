@@ -33,25 +33,8 @@ sys.path.insert(0, str(ROOT))
 
 import torch  # noqa: E402
 
-from sadrl.bench import machine_info  # noqa: E402
+from sadrl.bench import Timer, machine_info  # noqa: E402
 from sadrl.io import atomic_write_json  # noqa: E402
-
-
-class Timer:
-    """Accumulates the wall time of calls to a wrapped callable."""
-
-    def __init__(self):
-        self.seconds, self.calls = 0.0, 0
-
-    def wrap(self, fn):
-        def timed(*args, **kwargs):
-            t0 = time.perf_counter()
-            try:
-                return fn(*args, **kwargs)
-            finally:
-                self.seconds += time.perf_counter() - t0
-                self.calls += 1
-        return timed
 
 
 @torch.no_grad()

@@ -13,7 +13,6 @@ Not a test.
 
 from __future__ import annotations
 
-import functools
 import os
 import sys
 import time
@@ -30,31 +29,19 @@ def main() -> int:
     import sadrl.trainers.media as media
     import sadrl.trainers.setup as setup
     import sadrl.video as video
-    from sadrl.bench import machine_info
+    from sadrl.bench import Timer, machine_info
     from sadrl.trainers.compose import compose_config
 
     imports = time.perf_counter() - T0
-    spent: dict[str, float] = {}
-
-    def timed(module, name: str) -> None:
-        fn = getattr(module, name)
-
-        @functools.wraps(fn)
-        def wrapper(*args, **kwargs):
-            start = time.perf_counter()
-            try:
-                return fn(*args, **kwargs)
-            finally:
-                spent[name] = spent.get(name, 0.0) + time.perf_counter() - start
-
-        for holder in (module, a2c):  # the trainer holds its own names of what it imported
-            if getattr(holder, name, None) is fn:
-                setattr(holder, name, wrapper)
-
+    timers: dict[str, Timer] = {}
     for module, name in [(setup, "scenario_banks"), (setup, "train_env"), (setup, "make_collector"),
                          (evaluation, "test_figures"), (media, "log_test_media"), (video, "write_video"),
                          (checkpoints, "save_checkpoint")]:
-        timed(module, name)
+        fn, timers[name] = getattr(module, name), Timer()
+        timed = timers[name].wrap(fn)
+        for holder in (module, a2c):  # the trainer holds its own names of what it imported
+            if getattr(holder, name, None) is fn:
+                setattr(holder, name, timed)
     cfg = compose_config("a2c_scratch", sys.argv[1:])
     load = os.getloadavg()[0]
     start = time.perf_counter()
@@ -66,8 +53,8 @@ def main() -> int:
     print(f"command: python scripts/time_a2c_phases.py {' '.join(sys.argv[1:])}")
     print(f"imports {imports:6.2f} s")
     print(f"the run {run:6.2f} s, of which:")
-    for name, seconds in spent.items():
-        print(f"  {name:<16} {seconds:6.2f} s")
+    for name, timer in timers.items():
+        print(f"  {name:<16} {timer.seconds:6.2f} s")
     print(f"in all  {time.perf_counter() - T0:6.2f} s")
     return 0
 
