@@ -48,25 +48,16 @@ def phases(kind: str, n: int, seed: int) -> dict:
     """Seconds spent in each phase of selecting ``n`` scenarios of ``kind`` (one thread)."""
     import torch
 
+    from sadrl.bench import Timer
     from sadrl.scenarios import selection
     from sadrl.scenarios.synthetic import SyntheticConfig
 
-    spent = {"drafting": 0.0, "feasibility": 0.0, "start check and env set-up": 0.0, "maintain": 0.0, "search": 0.0}
-
-    def timed(phase, fn):
-        def wrapper(*a, **k):
-            t0 = time.perf_counter()
-            try:
-                return fn(*a, **k)
-            finally:
-                spent[phase] += time.perf_counter() - t0
-        return wrapper
-
     patched = {"generate": "drafting", "feasibility_problems": "feasibility", "unavoidable_at_start":
                "start check and env set-up", "maintain_outcomes": "maintain", "search": "search"}
+    timers = {phase: Timer() for phase in patched.values()}
     saved = {name: getattr(selection, name) for name in patched}
     for name, phase in patched.items():
-        setattr(selection, name, timed(phase, saved[name]))
+        setattr(selection, name, timers[phase].wrap(saved[name]))
     torch.set_num_threads(1)
     t0 = time.perf_counter()
     try:
@@ -76,6 +67,7 @@ def phases(kind: str, n: int, seed: int) -> dict:
         for name, fn in saved.items():
             setattr(selection, name, fn)
     wall = time.perf_counter() - t0
+    spent = {phase: timer.seconds for phase, timer in timers.items()}
     spent["other"] = wall - sum(spent.values())
     return {"kind": kind, "scenarios": n, "drafts": stats["generated"], "wall_s": wall, "phases_s": spent,
             "dropped": {k: stats[k] for k in ("easy", "unsolvable", "too_little_time", "infeasible")}}
