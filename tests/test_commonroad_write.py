@@ -98,3 +98,11 @@ def test_writing_is_atomic(tmp_path, monkeypatch):
 def test_written_numbers_are_exact_decimals():
     assert cr._num(0.1) == "0.1" and cr._num(1e-7) == "0.0000001" and cr._num(-3.133) == "-3.133"
     assert float(cr._num(1 / 3)) == 1 / 3
+
+
+def test_numbers_written_a_sequence_at_a_time_are_each_numbers_text():
+    values = [0.1, 1e-7, -3.133, 1 / 3, 2.0, -0.0, 1e22, 12.300000190734863, -5e-324, 7]
+    texts = cr._nums(np.array(values, dtype=np.float64))
+    assert texts == [cr._num(v) for v in values]
+    assert texts[4:7] == ["2", "-0", "10000000000000000000000"]
+    assert [float(t) for t in texts] == [float(v) for v in values]

@@ -1,14 +1,17 @@
-"""Oriented-box overlap against shapely, and polyline projection by hand."""
+"""Oriented-box overlap and the numpy polyline projection against shapely, the batched projection by hand."""
 
 import math
 
+import numpy as np
 import pytest
 import torch
 
 from sadrl.envs.geometry import box_corners, boxes_overlap, project_to_segments, wrap_angle
 
 shapely = pytest.importorskip("shapely")
-from shapely.geometry import Polygon  # noqa: E402
+from shapely.geometry import LineString, Point, Polygon  # noqa: E402
+
+from sadrl.scenarios.polylines import project  # noqa: E402
 
 
 def _shapely_overlap(corners_a, corners_b):
@@ -94,6 +97,23 @@ def test_project_to_segments_by_hand():
     torch.testing.assert_close(along, torch.tensor([1.0, 3.0, -1.0]))
     torch.testing.assert_close(lat, torch.tensor([1.0, -2.0, 0.0]))
     torch.testing.assert_close(d2, torch.tensor([1.0, 5.0, 1.0]))
+
+
+@pytest.mark.parametrize("segments", [1, 7, 300])
+def test_the_numpy_projection_is_shapelys_arc_length_and_distance(segments):
+    """Arc length and |offset| of points on random polylines equal shapely's ``project`` and
+    ``distance``; the offset's sign is the side (left positive); 2,000 points on 300 segments
+    take several chunks."""
+    rng = np.random.default_rng(segments)
+    line = np.cumsum(rng.normal(size=(segments + 1, 2)) * [8.0, 1.0], axis=0)
+    pts = line[rng.integers(0, segments + 1, 2000)] + rng.normal(size=(2000, 2)) * 2.0
+    s, d = project(line, pts)
+    ref = LineString(line)
+    np.testing.assert_allclose(s, [ref.project(Point(p)) for p in pts], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.abs(d), [ref.distance(Point(p)) for p in pts], rtol=0, atol=1e-9)
+    a, b = line[0], line[1]  # a hair left and right of the first segment's midpoint
+    beside = (a + b) / 2 + np.array([[b[1] - a[1], a[0] - b[0]]]) * np.array([[-1e-3], [1e-3]])
+    assert np.sign(project(line, beside)[1]).tolist() == [1.0, -1.0]
 
 
 def test_wrap_angle():

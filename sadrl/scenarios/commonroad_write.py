@@ -54,14 +54,28 @@ def _interval(parent, tag, lo, hi, integer=False):
     _sub(el, "intervalEnd", fmt(hi))
 
 
-_STATE = ("<{tag}><position><point><x>{x}</x><y>{y}</y></point></position><orientation><exact>{yaw}</exact>"
-          "</orientation><time><exact>{t}</exact></time><velocity><exact>{v}</exact></velocity></{tag}>")
+def _nums(values) -> list[str]:
+    """:func:`_num` of each value, a sequence at a time (one ``repr`` pass; the rare exponent forms apart)."""
+    values = list(map(float, values))
+    texts = [t[:-2] if t.endswith(".0") else t for t in map(repr, values)]
+    return [_num(v) if "e" in t or "n" in t else t for t, v in zip(texts, values)]
 
 
 def _states_xml(tag: str, t, x, y, yaw, v) -> str:
     """States as XML text (one string, parsed once: building them element by element is slow)."""
-    return "".join(_STATE.format(tag=tag, t=int(tk), x=_num(xk), y=_num(yk), yaw=_num(ak), v=_num(vk))
-                   for tk, xk, yk, ak, vk in zip(t, x, y, yaw, v))
+    head, tail = f"<{tag}><position><point><x>", f"</exact></velocity></{tag}>"
+    return "".join(f"{head}{xk}</x><y>{yk}</y></point></position><orientation><exact>{ak}</exact></orientation>"
+                   f"<time><exact>{tk}</exact></time><velocity><exact>{vk}{tail}"
+                   for tk, xk, yk, ak, vk in zip(map(str, map(int, t)), _nums(x), _nums(y), _nums(yaw), _nums(v)))
+
+
+def _points_el(parent, tag: str, pts):
+    """``<tag>`` holding one ``<point>`` per row of ``pts`` (as text, parsed once, like the states)."""
+    pts = np.asarray(pts, dtype=np.float64).reshape(-1, 2)
+    inner = "".join(f"<point><x>{x}</x><y>{y}</y></point>" for x, y in zip(_nums(pts[:, 0]), _nums(pts[:, 1])))
+    el = etree.fromstring(f"<{tag}>{inner}</{tag}>")
+    parent.append(el)
+    return el
 
 
 def _state_el(parent, tag, t, x, y, yaw, v):
@@ -92,9 +106,7 @@ def commonroad_xml(sc: CommonRoadScenario, author: str = "sadrl", affiliation: s
     for ll in sc.lanelets.values():
         el = _sub(root, "lanelet", id=ll.id)
         for tag, pts in (("leftBound", ll.left), ("rightBound", ll.right)):
-            b = _sub(el, tag)
-            for x, y in pts:
-                _point_el(b, x, y)
+            _points_el(el, tag, pts)
         for p in ll.predecessors:
             _sub(el, "predecessor", ref=p)
         for s in ll.successors:
@@ -131,9 +143,7 @@ def commonroad_xml(sc: CommonRoadScenario, author: str = "sadrl", affiliation: s
             if goal.polygons or goal.lanelets:
                 pos = _sub(g, "position")
                 for poly in goal.polygons:
-                    shape = _sub(pos, "polygon")
-                    for x, y in poly:
-                        _point_el(shape, x, y)
+                    _points_el(pos, "polygon", poly)
                 for lid in goal.lanelets:
                     _sub(pos, "lanelet", ref=lid)
             if goal.orientation is not None:
