@@ -8,7 +8,8 @@ each kind, from start to exit, into a temporary folder (``--tree``: another chec
 its ``sadrl`` on ``PYTHONPATH``, to compare), and reports the wall clock, the scenarios per minute
 and the set's size on disk per scenario (scenario files and bank cache). ``--phases N`` also
 selects N scenarios of each critical type in this process, one thread, and times its phases
-(drafting, the feasibility and start checks with the env set-up, "maintain", the search). Prints
+(drafting, the feasibility and start checks with the env set-up, "maintain", the search), then
+writes them as a build does (the files, and the scenarios read from them for the bank cache). Prints
 the machine, the command and the load average before and after; not a test.
 """
 
@@ -50,6 +51,7 @@ def phases(kind: str, n: int, seed: int) -> dict:
 
     from sadrl.bench import Timer
     from sadrl.scenarios import selection
+    from sadrl.scenarios.parts import Part, write_part
     from sadrl.scenarios.synthetic import SyntheticConfig
 
     patched = {"generate": "drafting", "feasibility_problems": "feasibility", "unavoidable_at_start":
@@ -61,14 +63,20 @@ def phases(kind: str, n: int, seed: int) -> dict:
     torch.set_num_threads(1)
     t0 = time.perf_counter()
     try:
-        _, stats = selection.select_scenarios(kind, n, torch.Generator().manual_seed(seed), SyntheticConfig(),
+        scenarios, stats = selection.select_scenarios(kind, n, torch.Generator().manual_seed(seed), SyntheticConfig(),
                                               exclude_easy=True)
     finally:
         for name, fn in saved.items():
             setattr(selection, name, fn)
-    wall = time.perf_counter() - t0
+    selecting = time.perf_counter() - t0
     spent = {phase: timer.seconds for phase, timer in timers.items()}
-    spent["other"] = wall - sum(spent.values())
+    spent["other"] = selecting - sum(spent.values())
+    with tempfile.TemporaryDirectory() as tmp:
+        part = Part(tmp, "train", kind, n, 0, seed, seed, SyntheticConfig(), True, True)
+        t0 = time.perf_counter()
+        write_part(part, scenarios)
+        spent["writing"] = time.perf_counter() - t0
+    wall = selecting + spent["writing"]
     return {"kind": kind, "scenarios": n, "drafts": stats["generated"], "wall_s": wall, "phases_s": spent,
             "dropped": {k: stats[k] for k in ("easy", "unsolvable", "too_little_time", "infeasible")}}
 

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 import torch
 
-import sadrl.scenarios.building as ds
 from sadrl.scenarios.commonroad_read import read_commonroad
 from sadrl.scenarios.commonroad_write import write_commonroad
 from sadrl.scenarios.export import export_set
+from sadrl.scenarios.parts import write_scenarios
 from sadrl.scenarios.synthetic import generate
 from sadrl.scenarios.to_commonroad import commonroad_from_scenario
 
@@ -74,7 +74,7 @@ def test_commonroad_io_reads_an_exported_set(tmp_path):
     """A set stores .xml.gz (as a build writes them); its plain export is what commonroad-io reads."""
     gen = torch.Generator().manual_seed(6)
     for split, kind in (("train", "A"), ("train", "cutout"), ("test", "B")):
-        ds._write_scenarios(tmp_path / "set" / split / kind, kind, [generate(kind, gen)])
+        write_scenarios(tmp_path / "set" / split / kind, kind, [generate(kind, gen)])
     paths = export_set(tmp_path / "set", tmp_path / "plain")
     assert [p.name for p in paths] == ["A_00000.xml", "cutout_00000.xml", "B_00000.xml"]
     theirs = read_with_commonroad_io(paths)

@@ -10,7 +10,6 @@ import zlib
 import pytest
 import torch
 
-import sadrl.scenarios.building as ds
 from sadrl.cli import main
 from sadrl.envs.bank import ScenarioBank
 from sadrl.scenarios.cache import load_set
@@ -21,6 +20,7 @@ from sadrl.scenarios.commonroad_types import CommonRoadError
 from sadrl.scenarios.commonroad_write import commonroad_xml, validate_commonroad_xml, write_commonroad
 from sadrl.scenarios.export import export_set
 from sadrl.scenarios.naturalistic import generate_naturalistic
+from sadrl.scenarios.parts import write_scenarios
 from sadrl.scenarios.synthetic import generate
 from sadrl.scenarios.to_commonroad import commonroad_from_scenario
 
@@ -48,7 +48,7 @@ def _write_set(folder, drawn):
     """A set folder as a build writes its files (the build's own writer), and a manifest."""
     for split, kinds in drawn.items():
         for kind, scenarios in kinds.items():
-            ds._write_scenarios(folder / split / kind, kind, scenarios)
+            write_scenarios(folder / split / kind, kind, scenarios)
     (folder / "manifest.json").write_text(json.dumps({"kind": "synthetic", "splits": LAYOUT}))
     return folder
 

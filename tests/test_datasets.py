@@ -3,12 +3,14 @@
 import io
 import json
 import shutil
+from unittest import mock
 
 import pytest
 import torch
 
 import sadrl.scenarios.building as ds
 import sadrl.scenarios.cache as cache
+import sadrl.scenarios.parts as parts_module
 import sadrl.scenarios.selection as selection
 from sadrl.cli import main
 from sadrl.envs.metrics import Termination
@@ -30,8 +32,10 @@ TINY = {"A": (2, 1), "B": (2, 1), "cutout": (2, 1)}
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
     out = tmp_path_factory.mktemp("sets") / "tiny"
-    with umask(0o022):  # the usual one (test_a_set_follows_the_umask)
-        return out, ds.build_synthetic_set(out, TINY, seed=3, stream=None)
+    # In worker processes, each scenario written by a task of its own (the parts' files numbered
+    # from where each task starts), under the usual umask (test_a_set_follows_the_umask).
+    with umask(0o022), mock.patch.object(parts_module, "WRITE_CHUNK", 1):
+        return out, ds.build_synthetic_set(out, TINY, seed=3, stream=None, workers=2)
 
 
 def test_build_writes_splits_manifest_and_nothing_else(built):
@@ -89,10 +93,10 @@ def test_the_bank_cache_of_a_build_holds_what_its_files_give(built):
 
 @pytest.mark.slow
 def test_a_failing_worker_names_its_part(tmp_path):
-    parts = [ds._Part(str(tmp_path / kind), "train", kind, 1, 0, 0, 0, ds.SyntheticConfig(), True, False)
+    parts = [parts_module.Part(str(tmp_path / kind), "train", kind, 1, 0, 0, 0, ds.SyntheticConfig(), True, False)
              for kind in ("A", "nonsense")]
     with pytest.raises(RuntimeError, match="building train/nonsense failed in a worker: ValueError"):
-        ds._run_parts(parts, workers=2, stream=None)
+        parts_module.run_parts(parts, workers=2, stream=None)
 
 
 def test_load_uses_the_cache_until_a_file_changes(built, monkeypatch):
@@ -118,10 +122,10 @@ def test_a_corrupt_cache_is_rebuilt(built):
 
 
 def test_an_interrupted_build_leaves_nothing_that_looks_whole(tmp_path, monkeypatch):
-    def boom(folder, prefix, scenarios):
+    def boom(folder, prefix, scenarios, first=0):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(ds, "_write_scenarios", boom)
+    monkeypatch.setattr(parts_module, "write_scenarios", boom)
     with pytest.raises(KeyboardInterrupt):
         ds.build_synthetic_set(tmp_path / "broken", {"A": (1, 1)}, stream=None, workers=1)
     assert [p.name for p in tmp_path.iterdir()] == [".broken.partial"]  # hidden, without a manifest: to resume from
@@ -137,7 +141,7 @@ def _files(folder):
 def test_an_interrupted_build_continues_with_the_parts_it_finished(tmp_path, monkeypatch):
     sizes = {"A": (1, 1)}  # two parts: train/A, test/A
     whole = ds.build_synthetic_set(tmp_path / "whole", sizes, seed=5, stream=None, workers=1)
-    real_build = ds._build_part
+    real_build = parts_module.build_part
     built = []
 
     def dies_at_the_test_split(part, report=None):
@@ -146,12 +150,12 @@ def test_an_interrupted_build_continues_with_the_parts_it_finished(tmp_path, mon
             raise KeyboardInterrupt
         return real_build(part, report)
 
-    monkeypatch.setattr(ds, "_build_part", dies_at_the_test_split)
+    monkeypatch.setattr(parts_module, "build_part", dies_at_the_test_split)
     with pytest.raises(KeyboardInterrupt):
         ds.build_synthetic_set(tmp_path / "set", sizes, seed=5, stream=None, workers=1)
     assert built == ["train", "test"]
     assert not (tmp_path / "set").exists() and (tmp_path / ".set.partial").is_dir()
-    monkeypatch.setattr(ds, "_build_part", lambda part, report=None: built.append(part.split) or real_build(part, report))
+    monkeypatch.setattr(parts_module, "build_part", lambda part, report=None: built.append(part.split) or real_build(part, report))
     built.clear()
     said = io.StringIO()
     resumed = ds.build_synthetic_set(tmp_path / "set", sizes, seed=5, stream=said, workers=1)
@@ -405,10 +409,11 @@ def test_a_lane_change_only_scenario_needs_6_5_s_before_the_maintain_collision(m
         codes = torch.full((len(batch),), int(Termination.COLLISION))
         return (codes, torch.tensor([cases[sc.horizon]["crash"] for sc in batch])) if with_steps else codes
 
-    def search(batch, allowed):
+    def search(batch, allowed, finish=None):
         lane_changes_tried.extend((sc.horizon, bool(a[~in_lane].any())) for sc, a in zip(batch, allowed))
         return SimpleNamespace(solvable=torch.tensor([cases[sc.horizon]["solvable"] for sc in batch]),
-                               solvable_in_lane=torch.tensor([cases[sc.horizon]["in_lane"] for sc in batch]))
+                               solvable_in_lane=torch.tensor([cases[sc.horizon]["in_lane"] for sc in batch]),
+                               success=torch.zeros(len(batch), len(PLANS), dtype=torch.bool))  # maintain: no goal
 
     monkeypatch.setattr(selection, "generate", lambda kind, gen, config: next(drafts))
     monkeypatch.setattr(selection, "feasible_drafts", feasible_drafts)
@@ -439,17 +444,12 @@ def test_the_bank_cache_is_compressed_and_one_that_inflates_too_far_is_rebuilt(b
     assert rebuilt and torch.equal(again.veh_x, first.veh_x)
 
 
-def test_a_draft_that_maintain_solves_under_the_shield_is_easy(monkeypatch):
+def test_a_draft_that_maintain_solves_under_the_shield_is_easy():
     """The "maintain" baseline runs under the shield, which brakes where keeping the speed would
-    collide: a draft it solves is easy, though keeping lane and speed alone collides there. (The
-    search, which decides between the other verdicts, is stood in for: every draft is solvable.)"""
-    from types import SimpleNamespace
-
+    collide: a draft it solves (run as the baseline is, by :func:`maintain_outcomes`) is easy,
+    though keeping lane and speed alone collides there."""
     from sadrl.scenarios.synthetic import SyntheticConfig
     from sadrl.scenarios.verify import feasibility_problems
-
-    monkeypatch.setattr(selection, "search", lambda bank, allowed: SimpleNamespace(
-        solvable=torch.ones(len(allowed), dtype=torch.bool), solvable_in_lane=torch.ones(len(allowed), dtype=torch.bool)))
 
     gen = torch.Generator().manual_seed(5)
     drafts = [d for d in (generate("B", gen, SyntheticConfig()) for _ in range(12)) if not feasibility_problems(d)]
@@ -460,9 +460,27 @@ def test_a_draft_that_maintain_solves_under_the_shield_is_easy(monkeypatch):
     dt = torch.tensor([d.dt for d in drafts], dtype=torch.float64)
     verdicts, easy = selection.critical_verdicts(bank, dt)
     assert [v == "easy" for v in verdicts] == (plain | shielded).tolist() == easy.tolist()
-    assert verdicts.count(None) == len(drafts) - int((plain | shielded).sum())  # the others pass
     verdicts, easy = selection.critical_verdicts(bank, dt, exclude_easy=False)
     assert "easy" not in verdicts and easy.tolist() == plain.tolist()
+
+
+@pytest.mark.parametrize("kind", ["A", "B", "cutout"])
+def test_maintain_under_the_shield_is_the_searchs_maintain_plan(kind):
+    """The selection reads "maintain" under the shield from the search's plan that keeps lane and
+    speed (run to its end): on 48 drafts of each type it reaches the goal exactly where the
+    "maintain" baseline does."""
+    from sadrl.scenarios.search import Plan, search
+    from sadrl.scenarios.synthetic import SyntheticConfig
+    from sadrl.scenarios.verify import feasibility_problems
+
+    gen = torch.Generator().manual_seed(23)
+    drafts = [d for d in (generate(kind, gen, SyntheticConfig()) for _ in range(48)) if not feasibility_problems(d)]
+    bank = make_bank(drafts).validate()
+    baseline = maintain_outcomes(bank, shielded=True) == int(Termination.GOAL_REACHED)
+    plans = selection.PLANS
+    found = search(bank, finish=torch.tensor([p == Plan(0, 0.0, "maintain") for p in plans]))
+    assert torch.equal(found.success[:, plans.index(Plan(0, 0.0, "maintain"))], baseline)
+    assert baseline.any() or kind != "B"  # some of B's drafts are easy under the shield
 
 
 def test_which_drafts_pass_does_not_depend_on_how_many_are_checked_together(monkeypatch):

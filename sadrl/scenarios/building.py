@@ -22,34 +22,25 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import multiprocessing
 import os
-import pickle
 import shutil
 import warnings
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
-from queue import Empty
-
-import torch
 
 from sadrl.envs.metrics import Termination
 from sadrl.errors import user_error_message
 from sadrl.io import STDERR, atomic_write_json, progress_bar
 from sadrl.scenarios.builders import make_bank
 from sadrl.scenarios.cache import write_cache
-from sadrl.scenarios.commonroad_files import commonroad_files
 from sadrl.scenarios.commonroad_limits import DEFAULT_LIMITS, ReadLimits
 from sadrl.scenarios.commonroad_read import read_commonroad
-from sadrl.scenarios.commonroad_types import CommonRoadError, CommonRoadScenario
-from sadrl.scenarios.commonroad_write import write_commonroad
-from sadrl.scenarios.from_commonroad import (extract_ego_scenarios, scenario_from_commonroad, split_by_recording,
-                                             time_step_of)
+from sadrl.scenarios.commonroad_types import CommonRoadError
+from sadrl.scenarios.from_commonroad import extract_ego_scenarios, split_by_recording, time_step_of
+from sadrl.scenarios.parts import Part, default_workers, read_back, run_parts, write_scenarios
 from sadrl.scenarios.search import PLANS
-from sadrl.scenarios.selection import MIN_REACTION, select_easy, select_scenarios, selection_fingerprint
+from sadrl.scenarios.selection import MIN_REACTION, selection_fingerprint
 from sadrl.scenarios.staging import Staging as _Staging
 from sadrl.scenarios.synthetic import TYPES, SyntheticConfig
-from sadrl.scenarios.to_commonroad import commonroad_from_scenario
 from sadrl.scenarios.types import Scenario
 from sadrl.scenarios.verify import feasibility_problems, maintain_outcomes
 
@@ -63,154 +54,6 @@ PAPER_SIZES = {kind: (1000, 200) for kind in TYPES}
 #: The embedded default set: critical types and a naturalistic part, small enough to build in minutes.
 DEFAULT_SIZES = {**{kind: (30, 10) for kind in TYPES}, "naturalistic": (30, 10)}
 SPLITS = ("train", "test")
-_PROGRESS = None  # in a worker process: the queue its progress goes to
-
-
-def _write_scenarios(folder: Path, prefix: str, scenarios: list[Scenario]) -> list[CommonRoadScenario]:
-    """``folder/PREFIX_00000.xml.gz`` ...: each scenario as gzip-compressed CommonRoad XML; returns
-    the CommonRoad scenarios written, in the order of their file names."""
-    folder.mkdir(parents=True, exist_ok=True)
-    written = []
-    for i, sc in enumerate(scenarios):
-        name = f"{prefix}_{i:05d}"
-        written.append(commonroad_from_scenario(sc, benchmark_id=name))
-        write_commonroad(written[-1], folder / f"{name}.xml.gz", source="sadrl synthetic scenarios")
-    return written
-
-
-@dataclasses.dataclass(frozen=True)
-class _Part:
-    """One split and kind of a synthetic build: what to draw, and where to write it."""
-
-    folder: str
-    split: str
-    kind: str
-    n_critical: int
-    n_easy: int
-    seed: int
-    easy_seed: int
-    config: SyntheticConfig
-    exclude_easy: bool
-    read_back: bool
-
-
-#: Relative time to select one scenario of each type (``scripts/bench_build.py --phases``: cut-outs
-#: search the most plans, naturalistic drafts simulate their traffic); the order in which worker processes take the parts.
-_COST = {"cutout": 2.0, "B": 1.6, "naturalistic": 1.5, "A": 1.0}
-
-
-def _build_part(part: _Part, report=None) -> tuple[dict, bytes]:
-    """Select and write one part; returns its manifest entry and, with ``read_back``, the pickled
-    scenarios as :func:`~sadrl.scenarios.cache.load_set` reads them from the files written (for
-    the bank cache). The writer is lossless (every number is written as the shortest text that
-    reads back as the same float), so they are made from the CommonRoad scenarios written
-    without parsing the files again (``test_the_bank_cache_of_a_build_holds_what_its_files_give``).
-
-    Pickled here with the plain pickler: a worker's result travels through multiprocessing's,
-    for which torch shares every tensor through a file descriptor of its own.
-    """
-    report = report or (lambda k: None)
-    scenarios, stats = select_scenarios(part.kind, part.n_critical, torch.Generator().manual_seed(part.seed),
-                                        part.config, part.exclude_easy, report)
-    if part.n_easy:
-        easy, easy_stats = select_easy(part.kind, part.n_easy, torch.Generator().manual_seed(part.easy_seed),
-                                       lambda k: report(len(scenarios) + k))
-        scenarios = scenarios + easy
-        stats["easy_included"], stats["easy_drafts"] = part.n_easy, easy_stats
-    folder = Path(part.folder)
-    written = _write_scenarios(folder, part.kind, scenarios)
-    back = b""
-    if part.read_back:
-        back = pickle.dumps([scenario_from_commonroad(sc) for sc in written])
-    return {"count": len(scenarios), **stats}, back
-
-
-def _part_name(part: _Part) -> str:
-    return f"{part.split}-{part.kind}"
-
-
-def _read_back(part: _Part) -> bytes:
-    """What :func:`_build_part` returns for the bank cache, from a finished part's files."""
-    return pickle.dumps([scenario_from_commonroad(read_commonroad(f)) for f in commonroad_files(Path(part.folder))])
-
-
-def _start_worker(queue) -> None:
-    global _PROGRESS
-    torch.set_num_threads(1)  # one process per core
-    _PROGRESS = queue
-
-
-def _build_in_worker(i: int, part: _Part) -> tuple[dict, bytes]:
-    """:func:`_build_part` in a worker process, its progress as ``(i, passed)`` on the queue."""
-    return _build_part(part, lambda k: _PROGRESS.put((i, k)))
-
-
-def _result(future, part: _Part) -> tuple[dict, bytes]:
-    try:
-        return future.result()
-    except Exception as e:
-        raise RuntimeError(f"building {part.split}/{part.kind} failed in a worker: {type(e).__name__}: {e}") from e
-
-
-def _run_parts(parts: list[_Part], workers: int, stream, on_done=None) -> list[tuple[dict, bytes]]:
-    """Build the parts, in ``workers`` worker processes when above 1, with one progress bar;
-    ``on_done(part, result)`` hears each part as it ends.
-
-    Workers are fresh interpreters (``spawn``), as a build run from a thread-using program
-    (torch's) must not fork it. A part that fails stops the build: parts not started are
-    cancelled, the error names the part.
-    """
-    sizes = [p.n_critical + p.n_easy for p in parts]
-    done = [0] * len(parts)
-    with progress_bar(sum(sizes), "building", stream, unit="scenario") as bar:
-        def report(i: int, k: int) -> None:
-            if k > done[i]:
-                bar.update(k - done[i])
-                done[i] = k
-
-        on_done = on_done or (lambda part, result: None)
-        if workers <= 1:
-            results = []
-            for i, p in enumerate(parts):
-                results.append(_build_part(p, lambda k, i=i: report(i, k)))
-                on_done(p, results[-1])
-            return results
-        ctx = multiprocessing.get_context("spawn")
-        queue = ctx.Queue()
-
-        def drain() -> None:
-            while True:
-                try:
-                    report(*queue.get_nowait())
-                except Empty:
-                    return
-
-        results: list = [None] * len(parts)
-        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_start_worker, initargs=(queue,)) as pool:
-            # The costliest parts first, so that the last to finish are short.
-            order = sorted(range(len(parts)), key=lambda i: -sizes[i] * _COST.get(parts[i].kind, 1.0))
-            futures = {pool.submit(_build_in_worker, i, parts[i]): i for i in order}
-            pending = set(futures)
-            try:
-                while pending:
-                    finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
-                    drain()
-                    for future in finished:
-                        i = futures[future]
-                        results[i] = _result(future, parts[i])
-                        on_done(parts[i], results[i])
-            except BaseException:
-                pool.shutdown(cancel_futures=True)  # waits for the running parts only
-                raise
-        drain()
-        for i, size in enumerate(sizes):
-            report(i, size)
-    return results
-
-
-def _default_workers() -> int:
-    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
-
 
 def build_synthetic_set(out: str | os.PathLike, sizes: dict[str, tuple[int, int]] | None = None, seed: int = 0,
                         config: SyntheticConfig | None = None, exclude_easy: bool = True, overwrite: bool = False,
@@ -274,25 +117,26 @@ def build_synthetic_set(out: str | os.PathLike, sizes: dict[str, tuple[int, int]
                 n = sizes[kind][s_i]
                 n_easy = round(easy_share * n) if kind in TYPES else 0
                 base = seed * 1_000_003 + 97 * k_i + s_i
-                parts.append(_Part(str(stage / split / kind), split, kind, n - n_easy, n_easy, base, base + 50_000,
-                                   config, exclude_easy or easy_share > 0, cache))
+                parts.append(Part(str(stage / split / kind), split, kind, n - n_easy, n_easy, base, base + 50_000,
+                                  config, exclude_easy or easy_share > 0, cache))
         done = staging.done_parts()
-        todo = [p for p in parts if _part_name(p) not in done]
+        todo = [p for p in parts if p.name not in done]
         if done and stream is not None:
             stream.write(f"sadrl: {out}: continuing an interrupted build ({len(parts) - len(todo)} of {len(parts)} "
                          "parts done)\n")
         for part in todo:  # what an interrupted part left
             shutil.rmtree(part.folder, ignore_errors=True)
-        workers = max(1, min(_default_workers() if workers is None else workers, len(todo)))
-        built = _run_parts(todo, workers, stream, lambda part, result: staging.mark_done(_part_name(part), result[0]))
-        built = dict(zip(map(_part_name, todo), built))
-        results = [built.get(_part_name(p)) or (done[_part_name(p)], _read_back(p) if cache else b"") for p in parts]
+        workers = max(1, min(default_workers() if workers is None else workers, len(todo)))
+        built = run_parts(todo, workers, stream, lambda part, result: staging.mark_done(part.name, result[0]))
+        built = dict(zip((p.name for p in todo), built))
+        results = [built.get(p.name) or (done[p.name], read_back(p) if cache else []) for p in parts]
         for part, (entry, _) in zip(parts, results):
             manifest["splits"][part.split][part.kind] = entry
         if cache:
             for split in SPLITS:
-                chosen = sorted((p.kind, back) for p, (_, back) in zip(parts, results) if p.split == split)
-                scenarios = [sc for _, back in chosen for sc in pickle.loads(back)]
+                chosen = sorted(((p.kind, back) for p, (_, back) in zip(parts, results) if p.split == split),
+                                key=lambda kind_back: kind_back[0])
+                scenarios = [sc for _, back in chosen for sc in back]
                 if scenarios:
                     write_cache(stage / split, [kind for kind, _ in chosen], make_bank(scenarios).validate(), 0.1)
         atomic_write_json(stage / "manifest.json", manifest)
@@ -362,7 +206,7 @@ def build_real_road_set(out: str | os.PathLike, recordings: list, test_share: fl
                                   "time_step": time_step[path],
                                   "maintain_shares": _maintain_shares(ok)}
                 for path in files if (ok := egos_of[path])}
-            _write_scenarios(stage / split / "real", "real", kept)
+            write_scenarios(stage / split / "real", "real", kept)
             entry = {"count": len(kept), "infeasible": sum(dropped_of[p] for p in files),
                      "recordings": [Path(p).name for p in files]}
             if kept:

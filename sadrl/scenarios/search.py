@@ -54,40 +54,48 @@ class SearchResult:
         solvable_in_lane: bool, a plan without a lane change reaches the goal.
         plan: long, index into :data:`PLANS` of a successful plan, the first among those run to
             the end (-1 for none).
+        success: ``(S, P)`` bool, the scenario-plan pairs that reached the goal; a pair that was
+            not tried, or was stopped once its scenario was settled, is False (the plans of
+            ``finish`` are never stopped early, so theirs are exact).
     """
 
     solvable: Tensor
     solvable_in_lane: Tensor
     plan: Tensor
+    success: Tensor
 
 
 def search(bank: ScenarioBank, plans: tuple[Plan, ...] = PLANS, chunk: int = 4096,
            options: OptionConfig | None = None, shield: ShieldConfig | None = None,
-           allowed: Tensor | None = None) -> SearchResult:
+           allowed: Tensor | None = None, finish: Tensor | None = None) -> SearchResult:
     """Try the plans in every scenario; scenario-plan pairs run together in batches of ``chunk``.
 
     First every plan that keeps the lane and the immediate lane changes that do not brake;
     the other plans only for the scenarios those did not solve. ``allowed`` ``(S, len(plans))``
     bool, if given, names the pairs worth trying (the others count as failing and never run):
-    e.g. only the plans that keep the lane where a lane change could not count.
+    e.g. only the plans that keep the lane where a lane change could not count. ``finish``
+    ``(len(plans),)`` bool names plans whose pairs run to their end even where the scenario is
+    settled (e.g. "maintain" under the shield, whose outcome the selection wants).
     """
     S, P = bank.batch_size[0], len(plans)
     allowed = torch.ones(S, P, dtype=torch.bool) if allowed is None else allowed.to(torch.bool).cpu()
     success = torch.zeros(S, P, dtype=torch.bool)
     braking = ("brake", "hard_brake")
-    first = torch.tensor([p.lane == 0 or (p.start == 0.0 and p.longitudinal not in braking) for p in plans])
-    _run(bank, plans, (allowed & first).nonzero(), success, chunk, options, shield)
+    finish = torch.zeros(P, dtype=torch.bool) if finish is None else finish.to(torch.bool).cpu()
+    first = torch.tensor([p.lane == 0 or (p.start == 0.0 and p.longitudinal not in braking) for p in plans]) | finish
+    _run(bank, plans, (allowed & first).nonzero(), success, chunk, options, shield, finish)
     rest = allowed & ~first & ~success.any(1, keepdim=True)
     if rest.any():
-        _run(bank, plans, rest.nonzero(), success, chunk, options, shield)
+        _run(bank, plans, rest.nonzero(), success, chunk, options, shield, finish)
     in_lane = torch.tensor([p.lane == 0 for p in plans])
     found = torch.where(success.any(1), success.float().argmax(1), torch.full((S,), -1))
-    return SearchResult(solvable=success.any(1), solvable_in_lane=(success & in_lane).any(1), plan=found)
+    return SearchResult(solvable=success.any(1), solvable_in_lane=(success & in_lane).any(1), plan=found,
+                        success=success)
 
 
 @torch.no_grad()
 def _run(bank: ScenarioBank, plans: tuple[Plan, ...], pairs: Tensor, success: Tensor, chunk: int,
-         options: OptionConfig | None, shield: ShieldConfig | None) -> None:
+         options: OptionConfig | None, shield: ShieldConfig | None, finish: Tensor) -> None:
     """Step scenario-plan ``pairs`` ``(K, 2)`` to their ends; mark the pairs that reach the goal."""
     for start in range(0, len(pairs), chunk):
         part = pairs[start : start + chunk]
@@ -114,7 +122,9 @@ def _run(bank: ScenarioBank, plans: tuple[Plan, ...], pairs: Tensor, success: Te
             success[scen[reached], plan_idx[reached]] = True
             done |= nxt["done"][:, 0]
             # Settled pairs need not finish: a lane change once any plan of the scenario succeeded,
-            # an in-lane plan once an in-lane plan did (what the selection asks of a scenario).
-            if (done | (success[scen] & (in_lane | ~in_lane[plan_idx, None])).any(1)).all():
+            # an in-lane plan once an in-lane plan did (what the selection asks of a scenario);
+            # the plans of ``finish`` always do.
+            settled = (success[scen] & (in_lane | ~in_lane[plan_idx, None])).any(1) & ~finish[plan_idx]
+            if (done | settled).all():
                 break
             td = step_mdp(td, keep_other=True)

@@ -19,7 +19,7 @@ from sadrl.modules.options import OptionConfig
 from sadrl.modules.shield import ShieldConfig
 from sadrl.scenarios.builders import make_bank
 from sadrl.scenarios.naturalistic import TrafficConfig, generate_naturalistic
-from sadrl.scenarios.search import PLANS, search
+from sadrl.scenarios.search import PLANS, Plan, search
 from sadrl.scenarios.synthetic import MILD, SyntheticConfig, generate
 from sadrl.scenarios.types import Scenario
 from sadrl.scenarios.verify import feasibility_problems, maintain_outcomes, unavoidable_at_start
@@ -69,6 +69,10 @@ def feasible_drafts(draw, count: int, stats: dict, check_start: bool = True):
     return feasible, bank, free
 
 
+#: The search's plan that keeps the lane and the speed: "maintain" under the shield.
+_MAINTAIN = torch.tensor([p == Plan(0, 0.0, "maintain") for p in PLANS])
+
+
 def critical_verdicts(bank, dt: torch.Tensor, tried: torch.Tensor | None = None, exclude_easy: bool = True,
                       min_reaction: float = MIN_REACTION) -> tuple[list[str | None], torch.Tensor]:
     """Why each critical draft of ``bank`` fails the selection, or None where it passes.
@@ -79,7 +83,9 @@ def critical_verdicts(bank, dt: torch.Tensor, tried: torch.Tensor | None = None,
     ``too_little_time`` when no plan that keeps the lane solves it and "maintain" collides sooner
     than ``min_reaction`` seconds after the start (a lane change would have too little time to
     count, so lane changes are not searched there), and as ``unsolvable`` when no plan of
-    :func:`~sadrl.scenarios.search.search` solves it.
+    :func:`~sadrl.scenarios.search.search` solves it. "Maintain" under the shield is the search's
+    plan that keeps the lane and the speed, run to its end (the same steps as the baseline's:
+    ``test_maintain_under_the_shield_is_the_searchs_maintain_plan``).
 
     Args:
         bank: the drafts.
@@ -87,19 +93,20 @@ def critical_verdicts(bank, dt: torch.Tensor, tried: torch.Tensor | None = None,
         tried: ``(S,)`` bool, the drafts to check (the others get ``"untried"``); None: all.
 
     Returns:
-        The verdicts, and ``(S,)`` bool: where "maintain" reaches the goal (with ``exclude_easy``:
-        without the shield or under it; else without it).
+        The verdicts, and ``(S,)`` bool: the tried drafts where "maintain" reaches the goal (with
+        ``exclude_easy``: without the shield or under it; else without it).
     """
     S = len(dt)
     tried = torch.ones(S, dtype=torch.bool) if tried is None else tried
     codes, ends = maintain_outcomes(bank, with_steps=True)
-    easy = codes == int(Termination.GOAL_REACHED)
-    if exclude_easy:
-        easy = easy | (maintain_outcomes(bank, shielded=True) == int(Termination.GOAL_REACHED))
+    easy = tried & (codes == int(Termination.GOAL_REACHED))
     early = (codes == int(Termination.COLLISION)) & (ends.double() * dt < min_reaction)
     searched = tried & ~(easy & exclude_easy)
     in_lane = torch.tensor([p.lane == 0 for p in PLANS])
-    found = search(bank, allowed=searched[:, None] & (in_lane | ~early[:, None]))
+    found = search(bank, allowed=searched[:, None] & (in_lane | ~early[:, None]),
+                   finish=_MAINTAIN if exclude_easy else None)
+    if exclude_easy:
+        easy = easy | found.success[:, _MAINTAIN].any(1)
     verdicts: list[str | None] = []
     for i in range(S):
         if not tried[i]:
