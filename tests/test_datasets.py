@@ -62,6 +62,15 @@ def test_a_set_follows_the_umask(built):
     assert {mode(p) for p in files} == {0o644} and {mode(p) for p in folders} == {0o755}
 
 
+def test_a_later_build_in_the_same_process_follows_the_umask_of_its_time(built, tmp_path):
+    """The fixture's build ran worker processes under umask 022; one under 077 afterwards, in the
+    same process, writes its scenario files in its own workers with 077's modes."""
+    out = tmp_path / "private"
+    with umask(0o077):
+        ds.build_synthetic_set(out, {"A": (1, 1)}, seed=3, stream=None, workers=2)
+    assert {mode(p) for p in out.rglob("*.xml.gz")} == {0o600}
+
+
 @pytest.mark.slow
 def test_the_same_seed_builds_the_same_files(built, tmp_path):
     out, _ = built

@@ -126,17 +126,6 @@ def _write_in_worker(part: Part, scenarios: bytes, first: int) -> bytes:
     return pickle.dumps(write_part(part, pickle.loads(scenarios), first))
 
 
-def _context():
-    """Workers forked from a server process that imported the build's modules once (``forkserver``:
-    a fresh interpreter, so a build run from a thread-using program does not fork that program),
-    else fresh interpreters (``spawn``) where forking is not available."""
-    if "forkserver" in multiprocessing.get_all_start_methods():
-        ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload([__name__])
-        return ctx
-    return multiprocessing.get_context("spawn")
-
-
 def run_parts(parts: list[Part], workers: int, stream, on_done=None) -> list[tuple[dict, list[Scenario]]]:
     """Build the parts, in ``workers`` worker processes when above 1, with one progress bar (of
     scenarios selected); ``on_done(part, result)`` hears each part once all its files are written.
@@ -165,7 +154,9 @@ def run_parts(parts: list[Part], workers: int, stream, on_done=None) -> list[tup
 
 
 def _run_in_workers(parts, sizes, workers, report, on_done) -> list:
-    ctx = _context()
+    # Fresh interpreters (spawn): a build run from a thread-using program must not fork it, and a
+    # worker forked from a server started earlier would keep that server's umask.
+    ctx = multiprocessing.get_context("spawn")
     queue = ctx.Queue()
 
     def drain() -> None:
