@@ -137,6 +137,26 @@ def test_a_gzip_bomb_is_not_inflated(tmp_path):
     assert len(read_xml_bytes(bomb, 2**27)) == 64 * 2**20 + 25  # within a limit it does read
 
 
+def test_gzip_members_one_after_another_read_as_their_concatenation(tmp_path):
+    """As ``gzip`` reads them: every member in turn, zero padding after one skipped; what follows
+    a member and is no gzip member is corrupt data; gzip data larger than the limit are refused."""
+    data = MINIMAL.encode()
+    half = len(data) // 2
+    members = gzip.compress(data[:half]) + gzip.compress(data[half:])
+    f = tmp_path / "m.xml.gz"
+    f.write_bytes(members + b"\x00" * 7)
+    assert read_xml_bytes(f, len(data)) == data == gzip.decompress(members)
+    assert read_commonroad(f).benchmark_id == "T"
+    with pytest.raises(CommonRoadError, match=rf"^{f}: more than {len(data) - 1} bytes once decompressed"):
+        read_xml_bytes(f, len(data) - 1)  # the limit counts both members
+    f.write_bytes(members + b"trailing")
+    with pytest.raises(CommonRoadError, match=rf"^{f}: corrupt gzip data: not a gzip member after the first$"):
+        read_xml_bytes(f, len(data))
+    f.write_bytes(gzip.compress(data, compresslevel=0))  # stored: larger than the XML it holds
+    with pytest.raises(CommonRoadError, match=rf"^{f}: {f.stat().st_size} bytes of gzip data, above the limit"):
+        read_xml_bytes(f, len(data))
+
+
 def test_corrupt_or_cut_gzip_data_give_one_error_naming_the_file(stored, tmp_path, capsys):
     data = commonroad_files(stored / "train" / "A")[0].read_bytes()
     cut, crc, flipped = tmp_path / "cut.xml.gz", tmp_path / "crc.xml.gz", tmp_path / "flipped.xml.gz"

@@ -124,6 +124,20 @@ def test_envs_on_one_bank_index_its_vehicles_once_and_a_changed_bank_again(monke
     assert torch.allclose(moved, first._traffic.vehicles.x.view(3, 31, -1)[0, :, 0] + 1.0)
 
 
+def test_envs_on_one_bank_share_its_road_and_a_bank_whose_lanes_moved_gets_its_own():
+    from sadrl.envs.road import Road
+    from sadrl.scenarios.builders import random_traffic_bank
+
+    bank = random_traffic_bank(3, horizon=30, seed=4)
+    first, second = HighwayEnv(bank, batch_size=2), HighwayEnv(bank, batch_size=3)
+    assert first._road is second._road
+    bank.lane_xy[..., 1] += 0.5  # in place: every lane half a metre to the left
+    third = HighwayEnv(bank, batch_size=2)
+    assert third._road is not first._road
+    assert torch.equal(third._road.segments, Road.from_lanes(bank.lane_xy, bank.lane_width, bank.lane_valid).segments)
+    assert not torch.equal(third._road.segments, first._road.segments)
+
+
 def _lane_orders_by_sorting(s, valid, lane, num_lanes):
     """The per-lane orders by the definition: a stable sort along ``s`` of each lane's vehicles, cut
     to the most any lane holds."""

@@ -27,7 +27,7 @@ from sadrl.envs.geometry import wrap_angle
 from sadrl.envs.metrics import Termination, collides, offroad, termination_code, termination_reward
 from sadrl.envs.render import FrameStyle, StateRenderer
 from sadrl.envs.road import (
-    Road, cached_lane_coordinates, offsets_on_lanes, project_onto_lanes, project_points, tracking_window,
+    bank_road, cached_lane_coordinates, offsets_on_lanes, project_onto_lanes, project_points, tracking_window,
 )
 from sadrl.envs.state import EgoState, HighwayState
 from sadrl.envs import reactive as rx
@@ -102,7 +102,7 @@ class HighwayEnv(EnvBase):
     def _prepare(self, bank: ScenarioBank) -> None:
         """Tensors derived once from the bank: flat lanes, other vehicles' lane coordinates."""
         S, _, T = bank.veh_x.shape
-        self._road = Road.from_lanes(bank.lane_xy, bank.lane_width, bank.lane_valid)
+        self._road = bank_road(bank)
         scen = torch.arange(S, device=self.device)
         # Other vehicles in lane coordinates and orderings along the road, computed once:
         # they replay their recordings.

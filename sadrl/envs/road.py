@@ -21,7 +21,7 @@ from sadrl.envs.geometry import project_to_segments, wrap_angle
 
 __all__ = ["Road", "LaneProjection", "LANE_SEAM", "project_onto_lanes", "offsets_on_lanes", "nearest_segments",
            "project_points", "track_lane_coordinates", "tracking_window", "cached_lane_coordinates", "bank_lane_coordinates",
-           "remember_lane_coordinates"]
+           "remember_lane_coordinates", "bank_road"]
 
 # Columns of Road.segments.
 _AX, _AY, _UX, _UY, _LEN, _S0, _W0, _W1, _HEAD, _CURV = range(10)
@@ -308,9 +308,24 @@ def tracking_window(road: Road, bank: ScenarioBank) -> int:
     return math.ceil(max(fastest, 1.0) * 1.25 * float(bank.dt.max()) / seg_len) + 1
 
 
-#: Recent results of :func:`track_lane_coordinates`, keyed by the bank tensors they came from.
+#: Recent results of :func:`track_lane_coordinates` and :meth:`Road.from_lanes`, keyed by the bank tensors they came from.
 _LANE_COORDS: OrderedDict = OrderedDict()
 _LANE_COORDS_SIZE = 2
+_ROADS: OrderedDict = OrderedDict()
+
+
+def bank_road(bank: ScenarioBank) -> Road:
+    """:meth:`Road.from_lanes` of the bank's lanes, reused when the same lane tensors come again
+    (keyed as :func:`cached_lane_coordinates` is): loading a set through its cache and building an
+    env on it each need the road (2 s for 3,000 scenarios)."""
+    tensors = (bank.lane_xy, bank.lane_width, bank.lane_valid)
+    key = tuple((t.data_ptr(), t._version, tuple(t.shape), str(t.device)) for t in tensors)
+    if key not in _ROADS:
+        _ROADS[key] = (tensors, Road.from_lanes(*tensors))
+        while len(_ROADS) > _LANE_COORDS_SIZE:
+            _ROADS.popitem(last=False)
+    _ROADS.move_to_end(key)
+    return _ROADS[key][1]
 
 
 def cached_lane_coordinates(road: Road, bank: ScenarioBank, window: int):
@@ -333,7 +348,7 @@ def cached_lane_coordinates(road: Road, bank: ScenarioBank, window: int):
 def bank_lane_coordinates(bank: ScenarioBank) -> tuple[int, tuple[Tensor, Tensor, Tensor]]:
     """``(window, (s, d, lane))``: the other vehicles' lane coordinates a :class:`~sadrl.envs.HighwayEnv`
     on ``bank`` uses (through :func:`cached_lane_coordinates`), and the tracking window they took."""
-    road = Road.from_lanes(bank.lane_xy, bank.lane_width, bank.lane_valid)
+    road = bank_road(bank)
     window = tracking_window(road, bank)
     return window, cached_lane_coordinates(road, bank, window)
 
@@ -342,7 +357,7 @@ def remember_lane_coordinates(bank: ScenarioBank, window: int, coords: tuple[Ten
     """Take ``coords`` (saved from :func:`bank_lane_coordinates` on the same scenarios) as the lane
     coordinates of ``bank``, so that envs built on it skip the tracking; False (and nothing kept)
     where they do not fit: another window or shape."""
-    road = Road.from_lanes(bank.lane_xy, bank.lane_width, bank.lane_valid)
+    road = bank_road(bank)
     shape = bank.veh_x.shape
     if window != tracking_window(road, bank) or any(c.shape != shape for c in coords):
         return False

@@ -78,15 +78,17 @@ def build_traffic_index(
     """
     S, N, T = x.shape
 
-    def flat(f: Tensor, dtype: torch.dtype = torch.float32) -> Tensor:
+    def step_major(f: Tensor, dtype: torch.dtype = torch.float32) -> Tensor:
         # Layout (S, T, N): the vehicles of one scenario at one step are contiguous.
-        return f.expand(S, N, T).transpose(1, 2).to(dtype).reshape(S * T * N).contiguous()
+        return f.expand(S, N, T).to(dtype).transpose(1, 2).contiguous()
 
+    # (S, T, N), contiguous: the sort and the per-lane orders below read them along N.
+    s_t, valid_t, lane_t = step_major(s), step_major(valid, torch.bool), step_major(lane, torch.long)
+    flat = lambda f, dtype=torch.float32: step_major(f, dtype).reshape(S * T * N)  # noqa: E731
     vehicles = TrafficState(
         x=flat(x), y=flat(y), cos_yaw=flat(torch.cos(yaw)), sin_yaw=flat(torch.sin(yaw)), v=flat(v),
-        length=flat(length[..., None]), width=flat(width[..., None]), valid=flat(valid, torch.bool),
-        s=flat(s), d=flat(d), lane=flat(lane, torch.long))
-    s_t, valid_t, lane_t = s.transpose(1, 2), valid.transpose(1, 2), lane.transpose(1, 2)  # (S, T, N)
+        length=flat(length[..., None]), width=flat(width[..., None]), valid=valid_t.reshape(S * T * N),
+        s=s_t.reshape(S * T * N), d=flat(d), lane=lane_t.reshape(S * T * N))
     s_sorted, order = _sorted(s_t, valid_t)
     # Two boxes touch only if their centres are within the sum of their half diagonals;
     # along the reference line that distance may stretch by the curvature (margin 25 %, +1 m).

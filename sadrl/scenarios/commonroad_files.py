@@ -8,7 +8,6 @@ more than that limit in memory: a small file that inflates to gigabytes stops at
 
 from __future__ import annotations
 
-import gzip
 import os
 import zlib
 from pathlib import Path
@@ -21,7 +20,6 @@ __all__ = ["SUFFIXES", "commonroad_files", "is_commonroad_file", "plain_name", "
 SUFFIXES = (".xml", ".xml.gz")
 #: The first two bytes of gzip data (RFC 1952).
 GZIP_MAGIC = b"\x1f\x8b"
-_CHUNK = 2**20  # bytes decompressed at a time
 
 
 def is_commonroad_file(path: str | os.PathLike) -> bool:
@@ -50,8 +48,8 @@ def read_xml_bytes(path: str | os.PathLike, max_bytes: int) -> bytes:
 
     Args:
         path: a plain or gzip-compressed file.
-        max_bytes: at most this many bytes of XML (``ReadLimits.max_bytes``); gzip data are
-            decompressed a chunk at a time and given up past the limit.
+        max_bytes: at most this many bytes of XML (``ReadLimits.max_bytes``), and of gzip data;
+            decompression stops at the limit.
 
     Raises:
         CommonRoadError: more than ``max_bytes`` bytes of XML, or gzip data that are corrupt or
@@ -68,18 +66,33 @@ def read_xml_bytes(path: str | os.PathLike, max_bytes: int) -> bytes:
                                       "(ReadLimits.max_bytes)")
             return data
         f.seek(0)
-        chunks, size = [], 0
-        try:
-            with gzip.GzipFile(fileobj=f, mode="rb") as z:
-                while chunk := z.read(min(_CHUNK, max_bytes + 1 - size)):
-                    chunks.append(chunk)
-                    size += len(chunk)
-                    if size > max_bytes:
-                        raise CommonRoadError(f"{path}: more than {max_bytes} bytes once decompressed, above the "
-                                              "limit (ReadLimits.max_bytes)")
-        except EOFError:
+        data = f.read(max_bytes + 1)  # XML compresses well: gzip data larger than the limit decompress past it
+        if len(data) > max_bytes:
+            raise CommonRoadError(f"{path}: {path.stat().st_size} bytes of gzip data, above the limit of {max_bytes} "
+                                  "bytes of XML (ReadLimits.max_bytes)")
+    try:
+        return _gunzip(data, max_bytes, path)
+    except zlib.error as e:
+        raise CommonRoadError(f"{path}: corrupt gzip data: {e}") from None
+
+
+def _gunzip(data: bytes, max_bytes: int, path: Path) -> bytes:
+    """The decompression of gzip ``data`` (every member, as ``gzip`` reads them; zero padding
+    after one is skipped), at most ``max_bytes`` of it: zlib stops there, so nothing past the
+    limit is made. One member gives its bytes as zlib made them, without a copy."""
+    parts, size = [], 0
+    while True:
+        member = zlib.decompressobj(wbits=31)  # one gzip member, its header and CRC checked
+        parts.append(member.decompress(data, max_bytes + 1 - size))
+        size += len(parts[-1])
+        if size > max_bytes:
+            raise CommonRoadError(f"{path}: more than {max_bytes} bytes once decompressed, above the "
+                                  "limit (ReadLimits.max_bytes)")
+        if not member.eof:
             raise CommonRoadError(f"{path}: gzip data cut short (the file ends before its end-of-stream "
-                                  "marker)") from None
-        except (gzip.BadGzipFile, zlib.error) as e:
-            raise CommonRoadError(f"{path}: corrupt gzip data: {e}") from None
-    return b"".join(chunks)
+                                  "marker)")
+        data = member.unused_data.lstrip(b"\x00")
+        if not data:
+            return parts[0] if len(parts) == 1 else b"".join(parts)
+        if not data.startswith(GZIP_MAGIC):
+            raise CommonRoadError(f"{path}: corrupt gzip data: not a gzip member after the first")
