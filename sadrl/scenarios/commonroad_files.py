@@ -2,8 +2,9 @@
 
 A set stores its scenarios as ``NAME.xml.gz``; recordings and exported copies are plain
 ``NAME.xml``. :func:`commonroad_files` finds both forms in a folder, :func:`read_xml_bytes` gives
-a file's XML (decompressed when the file is gzip data) within a byte limit, without ever holding
-more than that limit in memory: a small file that inflates to gigabytes stops at the limit.
+a file's XML (decompressed when the file is gzip data) within a byte limit, holding at most the
+limit of gzip data and the limit of XML in memory: a small file that inflates to gigabytes stops
+at the limit.
 """
 
 from __future__ import annotations
@@ -66,7 +67,7 @@ def read_xml_bytes(path: str | os.PathLike, max_bytes: int) -> bytes:
                                       "(ReadLimits.max_bytes)")
             return data
         f.seek(0)
-        data = f.read(max_bytes + 1)  # XML compresses well: gzip data larger than the limit decompress past it
+        data = f.read(max_bytes + 1)  # the gzip of at most max_bytes of XML is smaller than that
         if len(data) > max_bytes:
             raise CommonRoadError(f"{path}: {path.stat().st_size} bytes of gzip data, above the limit of {max_bytes} "
                                   "bytes of XML (ReadLimits.max_bytes)")

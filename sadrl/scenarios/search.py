@@ -54,8 +54,8 @@ class SearchResult:
         solvable_in_lane: bool, a plan without a lane change reaches the goal.
         plan: long, index into :data:`PLANS` of a successful plan, the first among those run to
             the end (-1 for none).
-        success: ``(S, P)`` bool, the scenario-plan pairs that reached the goal; a pair that was
-            not tried, or was stopped once its scenario was settled, is False (the plans of
+        success: ``(S, P)`` bool, the scenario-plan pairs that reached the goal; False for a pair
+            not tried, and possibly for one stopped once its scenario was settled (the plans of
             ``finish`` are never stopped early, so theirs are exact).
     """
 
@@ -74,8 +74,9 @@ def search(bank: ScenarioBank, plans: tuple[Plan, ...] = PLANS, chunk: int = 409
     the other plans only for the scenarios those did not solve. ``allowed`` ``(S, len(plans))``
     bool, if given, names the pairs worth trying (the others count as failing and never run):
     e.g. only the plans that keep the lane where a lane change could not count. ``finish``
-    ``(len(plans),)`` bool names plans whose pairs run to their end even where the scenario is
-    settled (e.g. "maintain" under the shield, whose outcome the selection wants).
+    ``(len(plans),)`` bool names plans whose pairs run in the first round, wherever allowed, and
+    to their end even where the scenario is settled (e.g. "maintain" under the shield, whose
+    outcome the selection wants).
     """
     S, P = bank.batch_size[0], len(plans)
     allowed = torch.ones(S, P, dtype=torch.bool) if allowed is None else allowed.to(torch.bool).cpu()
