@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor
 
 from sadrl.envs.bank import ScenarioBank
@@ -139,7 +140,9 @@ def project_onto_lanes(road: Road, scenario: Tensor, px: Tensor, py: Tensor, can
     nseg = (road.num_points[scenario] - 1)[:, None, :, None]  # (B, 1, L, 1)
     seg = torch.minimum(candidates.clamp_min(0), (nseg - 1).clamp_min(0))  # (B, Qc, L, C)
     lane = torch.arange(L, device=px.device)[None, None, :, None]
-    rows = road.segments[(scenario[:, None, None, None] * L + lane) * P + seg]  # (B, Qc, L, C, _NCOL)
+    # Whole rows of the table: embedding's row gather, several times faster than indexing, the same values.
+    index = (scenario[:, None, None, None] * L + lane) * P + seg  # (B, Qc, L, C)
+    rows = F.embedding(index, road.segments)  # (B, Qc, L, C, _NCOL)
     along, lat, d2 = project_to_segments(
         px[:, :, None, None], py[:, :, None, None],
         rows[..., _AX], rows[..., _AY], rows[..., _UX], rows[..., _UY], rows[..., _LEN],
@@ -147,7 +150,7 @@ def project_onto_lanes(road: Road, scenario: Tensor, px: Tensor, py: Tensor, can
     best = d2.argmin(dim=-1, keepdim=True)  # (B, Q, L, 1)
     along, lat, d2 = along.gather(-1, best)[..., 0], lat.gather(-1, best)[..., 0], d2.gather(-1, best)[..., 0]
     seg = seg.expand(d2.shape + (seg.shape[-1],)).gather(-1, best)[..., 0]
-    row = rows.expand(d2.shape + rows.shape[-2:]).gather(-2, best[..., None].expand(*best.shape, _NCOL))[..., 0, :]
+    row = F.embedding(index.expand(d2.shape + (index.shape[-1],)).gather(-1, best)[..., 0], road.segments)
     length = row[..., _LEN]
     frac = (along / length.clamp_min(1e-9)).clamp(0.0, 1.0)
     nseg = nseg[..., 0]
