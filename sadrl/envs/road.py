@@ -22,7 +22,7 @@ from sadrl.envs.geometry import project_to_segments, wrap_angle
 
 __all__ = ["Road", "LaneProjection", "LANE_SEAM", "project_onto_lanes", "offsets_on_lanes", "nearest_segments",
            "project_points", "track_lane_coordinates", "tracking_window", "cached_lane_coordinates", "bank_lane_coordinates",
-           "remember_lane_coordinates", "bank_road"]
+           "remember_lane_coordinates", "bank_road", "tensors_key"]
 
 # Columns of Road.segments.
 _AX, _AY, _UX, _UY, _LEN, _S0, _W0, _W1, _HEAD, _CURV = range(10)
@@ -317,16 +317,21 @@ _LANE_COORDS_SIZE = 2
 _ROADS: OrderedDict = OrderedDict()
 
 
+def tensors_key(tensors) -> tuple:
+    """A key for results derived from ``tensors``: each one's storage, version counter (bumped by
+    every in-place change), shape and device. Whoever keys by it holds the tensors with the
+    result, so that a new tensor at a freed address cannot take an old key."""
+    return tuple((t.data_ptr(), t._version, tuple(t.shape), str(t.device)) for t in tensors)
+
+
 def bank_road(bank: ScenarioBank) -> Road:
     """:meth:`Road.from_lanes` of the bank's lanes, reused when the same lane tensors come again
     (keyed as :func:`cached_lane_coordinates` is): loading a set through its cache and building an
     env on it each need the road (2 s for 3,000 scenarios)."""
     tensors = (bank.lane_xy, bank.lane_width, bank.lane_valid)
-    key = tuple((t.data_ptr(), t._version, tuple(t.shape), str(t.device)) for t in tensors)
+    key = tensors_key(tensors)
     if key not in _ROADS:
-        _ROADS[key] = (tensors, Road.from_lanes(*tensors))
-        while len(_ROADS) > _LANE_COORDS_SIZE:
-            _ROADS.popitem(last=False)
+        _remember(_ROADS, tensors, key, Road.from_lanes(*tensors))
     _ROADS.move_to_end(key)
     return _ROADS[key][1]
 
@@ -335,16 +340,14 @@ def cached_lane_coordinates(road: Road, bank: ScenarioBank, window: int):
     """Other vehicles' lane coordinates, reused when the same bank tensors come again.
 
     Environments built one after another on the same bank (the scenario checks build several)
-    track the recordings once. The key is each tensor's storage, version counter (bumped by
-    every in-place change), shape and device; the entry holds the tensors themselves, so a key
-    cannot be reused by a new tensor at a freed address.
+    track the recordings once. The key is :func:`tensors_key` of the bank tensors they come from.
     """
     tensors, key = _coords_key(bank, window)
     if key in _LANE_COORDS:
         _LANE_COORDS.move_to_end(key)
         return _LANE_COORDS[key][1]
     out = track_lane_coordinates(road, bank.ref_lane, bank.veh_x, bank.veh_y, bank.veh_valid, window)
-    _remember(tensors, key, out)
+    _remember(_LANE_COORDS, tensors, key, out)
     return out
 
 
@@ -366,16 +369,18 @@ def remember_lane_coordinates(bank: ScenarioBank, window: int, coords: tuple[Ten
         return False
     s, d, lane = coords
     tensors, key = _coords_key(bank, window)
-    _remember(tensors, key, (s.to(bank.veh_x), d.to(bank.veh_x), lane.to(bank.veh_x.device, torch.long)))
+    _remember(_LANE_COORDS, tensors, key, (s.to(bank.veh_x), d.to(bank.veh_x), lane.to(bank.veh_x.device, torch.long)))
     return True
 
 
 def _coords_key(bank: ScenarioBank, window: int) -> tuple[tuple, tuple]:
     tensors = (bank.veh_x, bank.veh_y, bank.veh_valid, bank.ref_lane, bank.lane_xy, bank.lane_width, bank.lane_valid)
-    return tensors, tuple((t.data_ptr(), t._version, tuple(t.shape), str(t.device)) for t in tensors) + (window,)
+    return tensors, tensors_key(tensors) + (window,)
 
 
-def _remember(tensors: tuple, key: tuple, out: tuple) -> None:
-    _LANE_COORDS[key] = (tensors, out)
-    while len(_LANE_COORDS) > _LANE_COORDS_SIZE:
-        _LANE_COORDS.popitem(last=False)
+def _remember(cache: OrderedDict, tensors: tuple, key: tuple, out) -> None:
+    """Keep ``out`` (with the ``tensors`` it came from) under ``key``; the oldest entries go past
+    :data:`_LANE_COORDS_SIZE`."""
+    cache[key] = (tensors, out)
+    while len(cache) > _LANE_COORDS_SIZE:
+        cache.popitem(last=False)

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
+from sadrl.envs.road import tensors_key
 from sadrl.envs.state import TrafficState
 
 __all__ = ["TrafficIndex", "build_traffic_index", "cached_traffic_index", "vehicle_states", "collision_candidates",
@@ -170,7 +171,7 @@ def cached_traffic_index(*tensors: Tensor, num_lanes: int, ego_radius: float) ->
     several) index its vehicles once. The key is each tensor's storage, version counter (bumped by
     every in-place change), shape and device; the entry holds the tensors, so that a new tensor at
     a freed address cannot take an old key."""
-    key = tuple((t.data_ptr(), t._version, tuple(t.shape), str(t.device)) for t in tensors) + (num_lanes, ego_radius)
+    key = tensors_key(tensors) + (num_lanes, ego_radius)
     if key in _INDEXES:
         _INDEXES.move_to_end(key)
         return _INDEXES[key][1]
