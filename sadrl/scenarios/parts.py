@@ -166,12 +166,9 @@ def _run_in_workers(parts, sizes, workers, report, on_done) -> list:
             except Empty:
                 return
 
-    entries, written, chunks_left = [None] * len(parts), [{} for _ in parts], [0] * len(parts)
+    entries: list = [None] * len(parts)
+    written: list[list] = [[] for _ in parts]  # per part: what each of its write tasks read back (None: not yet)
     results: list = [None] * len(parts)
-
-    def finish(i: int) -> None:
-        results[i] = (entries[i], [sc for first in sorted(written[i]) for sc in written[i][first]])
-        on_done(parts[i], results[i])
 
     with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_start_worker, initargs=(queue,)) as pool:
         # The costliest selections first; each part's writing is queued when its selection ends.
@@ -187,15 +184,15 @@ def _run_in_workers(parts, sizes, workers, report, on_done) -> list:
                     if first is None:  # a selection: queue its writing
                         entries[i], scenarios = result[0], pickle.loads(result[1])
                         starts = range(0, len(scenarios), WRITE_CHUNK)
-                        chunks_left[i] = len(starts)
+                        written[i] = [None] * len(starts)
                         for at in starts:
                             chunk = pickle.dumps(scenarios[at:at + WRITE_CHUNK])
                             tasks[pool.submit(_write_in_worker, parts[i], chunk, at)] = (i, at)
                     else:
-                        written[i][first] = pickle.loads(result)
-                        chunks_left[i] -= 1
-                    if chunks_left[i] == 0:
-                        finish(i)
+                        written[i][first // WRITE_CHUNK] = pickle.loads(result)
+                    if all(chunk is not None for chunk in written[i]):  # every file of the part is written
+                        results[i] = (entries[i], [sc for chunk in written[i] for sc in chunk])
+                        on_done(parts[i], results[i])
         except BaseException:
             pool.shutdown(cancel_futures=True)  # waits for the running tasks only
             raise
