@@ -67,15 +67,16 @@ class EpisodeRecorder:
         base, nxt = getattr(env, "base_env", env), td["next"]
         config, mask = base.config, td.get("action_mask", None)
         for r, i in self._where.items():
-            if self.ended[r]:
+            drawn, ends = step % self.every == 0, bool(nxt["done"][i])
+            if self.ended[r] or not (drawn or ends):
                 continue
             text = option_text(nxt["executed_option"][i], None if mask is None else mask[i],
                                bool(nxt["shield_intervened"][i]), int(nxt["shield_interventions"][i]))
             draw = self.renderers[r].frame
-            if step % self.every == 0:
+            if drawn:
                 self.frames[r].append(draw(int(td["state", "t"][i]), ego_pose(td["state"], i, config), text,
                                            base.moved_vehicles(td["state"], i)))
-            if bool(nxt["done"][i]):
+            if ends:
                 self.ended[r] = Termination(int(nxt["termination"][i])).label
                 self.frames[r].append(draw(int(nxt["state", "t"][i]), ego_pose(nxt["state"], i, config),
                                            f"{text} | {self.ended[r].upper()}", base.moved_vehicles(nxt["state"], i)))
