@@ -18,6 +18,7 @@ from torch import Tensor
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from sadrl.compiling import compile_core
 from sadrl.envs import observation as ob
 from sadrl.envs.bank import ScenarioBank
 from sadrl.envs.config import HighwayConfig
@@ -95,8 +96,7 @@ class HighwayEnv(EnvBase):
         self.set_seed(seed)
         # realize_reads_threshold=1 keeps intermediate results that are read more than once
         # instead of recomputing them in every consumer: about 1.5x faster on CPU.
-        self._core = (torch.compile(self._advance, dynamic=False, options={"realize_reads_threshold": 1})
-                      if self.config.compile else self._advance)
+        self._core = compile_core(self._advance, realize_reads_threshold=1) if self.config.compile else self._advance
 
     # ------------------------------------------------------------------ set-up
     def _prepare(self, bank: ScenarioBank) -> None:

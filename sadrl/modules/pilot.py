@@ -27,6 +27,7 @@ from torch import Tensor
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import TensorDictPrimer
 
+from sadrl.compiling import compile_core
 from sadrl.envs import observation as ob
 from sadrl.envs.dynamics import VEHICLE_TYPE_2, VehicleParams
 from sadrl.modules.options import CHANGE_LEFT, CHANGE_RIGHT, KEEP_LANE, OptionConfig, split_option
@@ -226,7 +227,7 @@ class Pilot(TensorDictModuleBase):
     def __init__(self, num_lanes: int, dt: float, vehicle: VehicleParams = VEHICLE_TYPE_2,
                  options: OptionConfig | None = None, option_key: str = "option", compile: bool = False):
         super().__init__()
-        self._step_fn = torch.compile(pilot_step, dynamic=False) if compile else pilot_step
+        self._step_fn = compile_core(pilot_step) if compile else pilot_step
         self.num_lanes, self.dt, self.vehicle = int(num_lanes), float(dt), vehicle
         self.options = options or OptionConfig()
         self.option_key = option_key

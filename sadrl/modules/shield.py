@@ -42,6 +42,7 @@ from torch import Tensor
 from torchrl.data import Categorical, Unbounded
 from torchrl.envs import Transform
 
+from sadrl.compiling import compile_core
 from sadrl.envs import observation as ob
 from sadrl.envs.dynamics import VEHICLE_TYPE_2
 from sadrl.envs.metrics import first_contact_batch_last
@@ -283,7 +284,7 @@ class Shield(Transform):
         self.pilot, self.sensor_range = pilot, float(sensor_range)
         self.config = config or ShieldConfig()
         self.option_key = option_key
-        self._core = torch.compile(_option_mask_core, dynamic=False) if compile else _option_mask_core
+        self._core = compile_core(_option_mask_core) if compile else _option_mask_core
 
     @classmethod
     def for_env(cls, env, pilot: Pilot, config: ShieldConfig | None = None, option_key: str = "option") -> "Shield":
