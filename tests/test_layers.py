@@ -10,7 +10,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "sadrl"
 
 #: Bottom (0) to top; a module may import from its own layer and those below.
 LAYERS = {
-    "sadrl": 0, "sadrl.io": 0, "sadrl.errors": 0, "sadrl.video": 0,
+    "sadrl": 0, "sadrl.io": 0, "sadrl.errors": 0, "sadrl.video": 0, "sadrl.compiling": 0,
     "sadrl.envs": 1,
     "sadrl.modules": 2,
     "sadrl.scenarios": 3, "sadrl.evaluate": 3, "sadrl.episode_stats": 3, "sadrl.watch": 3, "sadrl.gym_views": 3, "sadrl.plots": 3,

@@ -96,7 +96,7 @@ class HighwayEnv(EnvBase):
         self.set_seed(seed)
         # realize_reads_threshold=1 keeps intermediate results that are read more than once
         # instead of recomputing them in every consumer: about 1.5x faster on CPU.
-        self._core = compile_core(self._advance, realize_reads_threshold=1) if self.config.compile else self._advance
+        self._core = compile_core(self._advance, vectorize=False, realize_reads_threshold=1) if self.config.compile else self._advance
 
     # ------------------------------------------------------------------ set-up
     def _prepare(self, bank: ScenarioBank) -> None:
