@@ -65,7 +65,7 @@ def evaluate_table() -> str:
                      f"{m['load_average_before'][0]:.2f} / {m['load_average_after'][0]:.2f} |")
     lines.append("")
     lines.append(f"Measured on: {'; '.join(machines)}. The command: `{c['command']}`; a file named with a commit "
-                 "holds that commit's code, timed the same day on the same machine (`--tree`).")
+                 "holds that commit's code, timed on the same machine (`--tree`), on the day the text above says.")
     return "\n".join(lines)
 
 
