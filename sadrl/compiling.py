@@ -4,10 +4,10 @@
 step's core is compiled with inductor's CPU code as scalar loops (``vectorize=False``: the
 compilation's own ``cpp.simdlen`` set to 1, nothing else in the process changes). The core is
 gathers from the bank and the traffic index, selects and short arithmetic on a few dozen values
-per sub-env: on a 2-core AVX-512 machine inductor's vectorised loops ran it about a quarter
-slower at 4,096 sub-envs and took longer to generate. The shield's mask, computed with the
-batch as its innermost dimension, is faster vectorised and keeps inductor's default, as does the
-pilot. Figures: docs/PERFORMANCE.md. CUDA kernels are not affected.
+per sub-env: on a 2-core AVX-512 machine inductor's vectorised loops took about a third longer
+over it at 4,096 sub-envs (7.3 against 5.5 ms a step). The shield's mask, computed with the batch
+as its innermost dimension, is faster vectorised and keeps inductor's default, as does the pilot.
+Figures: docs/PERFORMANCE.md. CUDA kernels are not affected.
 """
 
 from __future__ import annotations

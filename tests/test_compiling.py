@@ -29,6 +29,7 @@ for vectorize in (True, False):
     sources = "".join(p.read_text() for p in new)
     out[str(vectorize)] = {"sources": bool(sources), "vector_code": "at::vec::Vectorized" in sources,
                            "close": torch.allclose(got, want, rtol=1e-5, atol=1e-5)}
+out["vector_isa"] = bool(torch._inductor.cpu_vec_isa.pick_vec_isa())  # what inductor found on this machine
 print(json.dumps(out))
 """
 
@@ -38,5 +39,6 @@ def test_the_env_cores_compilation_writes_scalar_cpu_loops_and_computes_what_eag
     out = subprocess.run([sys.executable, "-c", CASE, str(tmp_path)], capture_output=True, text=True, timeout=600,
                          env=env, check=True).stdout
     cases = json.loads(out.strip().splitlines()[-1])
-    assert cases["True"] == {"sources": True, "vector_code": True, "close": True}  # inductor's default
+    # Inductor's default: vector code where it found vector instructions on this machine.
+    assert cases["True"] == {"sources": True, "vector_code": cases["vector_isa"], "close": True}
     assert cases["False"] == {"sources": True, "vector_code": False, "close": True}
