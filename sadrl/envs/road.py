@@ -22,7 +22,7 @@ from sadrl.envs.geometry import project_to_segments, wrap_angle
 
 __all__ = ["Road", "LaneProjection", "LANE_SEAM", "project_onto_lanes", "offsets_on_lanes", "nearest_segments",
            "project_points", "track_lane_coordinates", "tracking_window", "cached_lane_coordinates", "bank_lane_coordinates",
-           "remember_lane_coordinates", "bank_road", "tensors_key"]
+           "remember_lane_coordinates", "bank_road", "tensors_key", "cached_result"]
 
 # Columns of Road.segments.
 _AX, _AY, _UX, _UY, _LEN, _S0, _W0, _W1, _HEAD, _CURV = range(10)
@@ -329,11 +329,7 @@ def bank_road(bank: ScenarioBank) -> Road:
     (keyed as :func:`cached_lane_coordinates` is): loading a set through its cache and building an
     env on it each need the road (2 s for 3,000 scenarios)."""
     tensors = (bank.lane_xy, bank.lane_width, bank.lane_valid)
-    key = tensors_key(tensors)
-    if key not in _ROADS:
-        _remember(_ROADS, tensors, key, Road.from_lanes(*tensors))
-    _ROADS.move_to_end(key)
-    return _ROADS[key][1]
+    return cached_result(_ROADS, tensors, tensors_key(tensors), lambda: Road.from_lanes(*tensors))
 
 
 def cached_lane_coordinates(road: Road, bank: ScenarioBank, window: int):
@@ -343,12 +339,8 @@ def cached_lane_coordinates(road: Road, bank: ScenarioBank, window: int):
     track the recordings once. The key is :func:`tensors_key` of the bank tensors they come from.
     """
     tensors, key = _coords_key(bank, window)
-    if key in _LANE_COORDS:
-        _LANE_COORDS.move_to_end(key)
-        return _LANE_COORDS[key][1]
-    out = track_lane_coordinates(road, bank.ref_lane, bank.veh_x, bank.veh_y, bank.veh_valid, window)
-    _remember(_LANE_COORDS, tensors, key, out)
-    return out
+    return cached_result(_LANE_COORDS, tensors, key, lambda: track_lane_coordinates(
+        road, bank.ref_lane, bank.veh_x, bank.veh_y, bank.veh_valid, window))
 
 
 def bank_lane_coordinates(bank: ScenarioBank) -> tuple[int, tuple[Tensor, Tensor, Tensor]]:
@@ -378,9 +370,21 @@ def _coords_key(bank: ScenarioBank, window: int) -> tuple[tuple, tuple]:
     return tensors, tensors_key(tensors) + (window,)
 
 
-def _remember(cache: OrderedDict, tensors: tuple, key: tuple, out) -> None:
-    """Keep ``out`` (with the ``tensors`` it came from) under ``key``; the oldest entries go past
-    :data:`_LANE_COORDS_SIZE`."""
+def cached_result(cache: OrderedDict, tensors: tuple, key: tuple, make, size: int = _LANE_COORDS_SIZE):
+    """``make()``, derived from ``tensors`` and kept in ``cache`` under ``key`` (:func:`tensors_key`
+    and what else the result depends on); the same key again returns it without calling ``make``.
+    The ``size`` most recently used entries stay."""
+    if key in cache:
+        cache.move_to_end(key)
+        return cache[key][1]
+    out = make()
+    _remember(cache, tensors, key, out, size)
+    return out
+
+
+def _remember(cache: OrderedDict, tensors: tuple, key: tuple, out, size: int = _LANE_COORDS_SIZE) -> None:
+    """Keep ``out`` with the ``tensors`` it came from (so that a new tensor at a freed address cannot
+    take the key) under ``key``; the oldest entries go past ``size``."""
     cache[key] = (tensors, out)
-    while len(cache) > _LANE_COORDS_SIZE:
+    while len(cache) > size:
         cache.popitem(last=False)

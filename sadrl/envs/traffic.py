@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from sadrl.envs.road import tensors_key
+from sadrl.envs.road import cached_result, tensors_key
 from sadrl.envs.state import TrafficState
 
 __all__ = ["TrafficIndex", "build_traffic_index", "cached_traffic_index", "vehicle_states", "collision_candidates",
@@ -168,18 +168,9 @@ def _lane_orders(s: Tensor, valid: Tensor, lane: Tensor, order: Tensor, num_lane
 def cached_traffic_index(*tensors: Tensor, num_lanes: int, ego_radius: float) -> TrafficIndex:
     """:func:`build_traffic_index` of ``tensors`` (its tensor arguments in order), reused when the
     same tensors come again: envs built one after another on one bank (the scenario checks build
-    several) index its vehicles once. The key is each tensor's storage, version counter (bumped by
-    every in-place change), shape and device; the entry holds the tensors, so that a new tensor at
-    a freed address cannot take an old key."""
-    key = tensors_key(tensors) + (num_lanes, ego_radius)
-    if key in _INDEXES:
-        _INDEXES.move_to_end(key)
-        return _INDEXES[key][1]
-    index = build_traffic_index(*tensors, num_lanes=num_lanes, ego_radius=ego_radius)
-    _INDEXES[key] = (tensors, index)
-    while len(_INDEXES) > _INDEXES_SIZE:
-        _INDEXES.popitem(last=False)
-    return index
+    several) index its vehicles once. The key is :func:`~sadrl.envs.road.tensors_key` of the tensors."""
+    return cached_result(_INDEXES, tensors, tensors_key(tensors) + (num_lanes, ego_radius),
+                         lambda: build_traffic_index(*tensors, num_lanes=num_lanes, ego_radius=ego_radius), _INDEXES_SIZE)
 
 
 def vehicle_states(index: TrafficIndex, step_row: Tensor, vehicle: Tensor) -> TrafficState:
