@@ -1,6 +1,7 @@
-"""How the numerical cores are compiled: the env core's CPU code as scalar loops, the others vectorised.
+"""How the numerical cores are compiled: the env core's CPU code as scalar loops, the others vectorised,
+and the record of inductor's check of the vector instruction sets.
 
-The case runs in a fresh interpreter with an empty compile cache of its own, whose generated C++
+The compilation case runs in a fresh interpreter with an empty compile cache of its own, whose generated C++
 sources it reads.
 """
 
@@ -8,6 +9,11 @@ import json
 import os
 import subprocess
 import sys
+
+import pytest
+import torch
+
+import sadrl.compiling as compiling
 
 CASE = """
 import json, pathlib, sys, torch
@@ -42,3 +48,61 @@ def test_the_env_cores_compilation_writes_scalar_cpu_loops_and_computes_what_eag
     # Inductor's default: vector code where it found vector instructions on this machine.
     assert cases["True"] == {"sources": True, "vector_code": cases["vector_isa"], "close": True}
     assert cases["False"] == {"sources": True, "vector_code": False, "close": True}
+
+
+# ------------------------------------------------- the record of inductor's vector-set check
+
+@pytest.fixture
+def fresh_record(tmp_path, monkeypatch):
+    """An empty compile cache of its own and no remembered answer; what the check was asked, counted."""
+    from torch._inductor import cpu_vec_isa
+
+    monkeypatch.setenv("TORCHINDUCTOR_CACHE_DIR", str(tmp_path))
+    compiling.vector_isa_checked.cache_clear()
+    if compiling._isa_record() is None:
+        pytest.skip("the CPU lists no vector instruction set inductor knows")
+    calls = []
+    listed = compiling._isa_record()[1]
+
+    def check(passed):
+        def valid_vec_isa_list():
+            calls.append(1)
+            return [isa for isa in cpu_vec_isa.supported_vec_isa_list if str(isa) in passed]
+        monkeypatch.setattr(cpu_vec_isa, "valid_vec_isa_list", valid_vec_isa_list)
+    yield tmp_path, listed, calls, check
+    compiling.vector_isa_checked.cache_clear()
+
+
+def test_a_passed_check_is_recorded_once_and_read_by_later_processes(fresh_record):
+    cache, listed, calls, check = fresh_record
+    check(listed)
+    assert compiling.vector_isa_checked() and len(calls) == 1
+    records = list(cache.glob("sadrl/vector-isa-*.json"))
+    assert len(records) == 1 and json.loads(records[0].read_text()) == {"passed": listed}
+    compiling.vector_isa_checked.cache_clear()  # as a new process
+    assert compiling.vector_isa_checked() and len(calls) == 1  # read, not checked again
+
+
+def test_a_failed_check_is_not_recorded_and_inductor_checks_as_usual(fresh_record, monkeypatch):
+    cache, listed, calls, check = fresh_record
+    check(listed[1:])  # the widest set fails to build or load
+    assert not compiling.vector_isa_checked()
+    assert not list(cache.glob("sadrl/vector-isa-*"))
+    compiling.vector_isa_checked.cache_clear()
+    assert not compiling.vector_isa_checked() and len(calls) == 2  # checked again in every process
+    seen = []
+    monkeypatch.setattr(torch, "compile", lambda fn, **kw: seen.append(kw["options"]) or fn)
+    compiling.compile_core(abs)
+    assert seen == [None]  # nothing to skip: inductor's own check runs
+
+
+def test_the_record_lets_the_cores_skip_the_check_unless_the_user_set_it(fresh_record, monkeypatch):
+    cache, listed, calls, check = fresh_record
+    check(listed)
+    seen = []
+    monkeypatch.setattr(torch, "compile", lambda fn, **kw: seen.append(kw["options"]) or fn)
+    compiling.compile_core(abs, vectorize=False)
+    assert seen[-1] == {"cpp.vec_isa_ok": True, "cpp.simdlen": 1}
+    monkeypatch.setattr(torch._inductor.config.cpp, "vec_isa_ok", False)  # TORCHINDUCTOR_VEC_ISA_OK=0
+    compiling.compile_core(abs)
+    assert seen[-1] is None
