@@ -97,12 +97,15 @@ def test_a_failed_check_is_not_recorded_and_inductor_checks_as_usual(fresh_recor
 
 
 def test_the_record_lets_the_cores_skip_the_check_unless_the_user_set_it(fresh_record, monkeypatch):
+    if torch._inductor.config.cpp.vec_isa_ok is not None:
+        pytest.skip("TORCHINDUCTOR_VEC_ISA_OK is set in this environment")
     cache, listed, calls, check = fresh_record
     check(listed)
     seen = []
     monkeypatch.setattr(torch, "compile", lambda fn, **kw: seen.append(kw["options"]) or fn)
     compiling.compile_core(abs, vectorize=False)
     assert seen[-1] == {"cpp.vec_isa_ok": True, "cpp.simdlen": 1}
-    monkeypatch.setattr(torch._inductor.config.cpp, "vec_isa_ok", False)  # TORCHINDUCTOR_VEC_ISA_OK=0
-    compiling.compile_core(abs)
+    with torch._inductor.config.patch({"cpp.vec_isa_ok": False}):  # as TORCHINDUCTOR_VEC_ISA_OK=0 sets it
+        compiling.compile_core(abs)
     assert seen[-1] is None
+    assert torch._inductor.config.cpp.vec_isa_ok is None  # restored for the tests after
