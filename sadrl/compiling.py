@@ -26,11 +26,12 @@ import json
 import os
 import platform
 import shutil
-import tempfile
 from pathlib import Path
 from typing import Callable
 
 import torch
+
+from sadrl.io import atomic_write_text
 
 __all__ = ["compile_core", "vector_isa_checked"]
 
@@ -56,7 +57,8 @@ def _isa_record() -> tuple[Path, list[str]] | None:
     listed = [str(isa) for isa in cpu_vec_isa.supported_vec_isa_list if all(f in flags for f in str(isa).split())]
     if not listed:
         return None
-    compiler = shutil.which(get_cpp_compiler()) or get_cpp_compiler()
+    named = get_cpp_compiler()
+    compiler = shutil.which(named) or named
     stat = os.stat(compiler) if os.path.exists(compiler) else None
     what = {"torch": torch.__version__, "torch_dir": os.path.dirname(torch.__file__), "compiler": compiler,
             "compiler_file": [stat.st_size, stat.st_mtime_ns] if stat else None, "listed": listed}
@@ -80,18 +82,7 @@ def vector_isa_checked() -> bool:
         passed = [str(isa) for isa in cpu_vec_isa.valid_vec_isa_list()]  # builds and loads a test library per set
         if passed != listed:
             return False
-        record.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=record.parent, prefix=".vector-isa-")
-        with os.fdopen(fd, "w") as f:
-            json.dump({"passed": passed}, f)
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, record)
+        atomic_write_text(record, json.dumps({"passed": passed}))
         return True
     except Exception:  # anything unexpected in torch's internals: inductor checks as it always does
         return False
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask

@@ -59,10 +59,10 @@ def fresh_record(tmp_path, monkeypatch):
 
     monkeypatch.setenv("TORCHINDUCTOR_CACHE_DIR", str(tmp_path))
     compiling.vector_isa_checked.cache_clear()
-    if compiling._isa_record() is None:
+    found = compiling._isa_record()
+    if found is None:
         pytest.skip("the CPU lists no vector instruction set inductor knows")
-    calls = []
-    listed = compiling._isa_record()[1]
+    calls, listed = [], found[1]
 
     def check(passed):
         def valid_vec_isa_list():
