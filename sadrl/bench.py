@@ -13,7 +13,7 @@ from sadrl.envs.config import HighwayConfig
 from sadrl.envs.highway import HighwayEnv
 from sadrl.scenarios.builders import random_traffic_bank
 
-__all__ = ["Timer", "machine_info", "cold_and_warm", "bench_env", "bench_stack"]
+__all__ = ["Timer", "machine_info", "script_machine", "cold_and_warm", "bench_env", "bench_stack"]
 
 
 class Timer:
@@ -47,6 +47,15 @@ def machine_info(device: str) -> dict:
     }
     if device.startswith("cuda"):
         info["gpu"] = torch.cuda.get_device_name(torch.device(device))
+    return info
+
+
+def script_machine(script: str, device: str = "cpu", log=print) -> dict:
+    """:func:`machine_info` of a script run as ``python SCRIPT ARGS``, with the load average before
+    it (``"load_before"``), also logged as one line."""
+    load = os.getloadavg()
+    info = machine_info(device) | {"command": " ".join([f"python {script}", *sys.argv[1:]]), "load_before": load}
+    log(f"{info['cpu']}, {info['cores']} cores, {info['threads']} threads, torch {info['torch']}; load {load[0]:.2f}")
     return info
 
 

@@ -33,7 +33,7 @@ sys.path.insert(0, str(ROOT))
 
 import torch  # noqa: E402
 
-from sadrl.bench import Timer, machine_info  # noqa: E402
+from sadrl.bench import Timer, script_machine  # noqa: E402
 from sadrl.io import atomic_write_json  # noqa: E402
 
 
@@ -117,10 +117,7 @@ def main() -> int:
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    load = os.getloadavg()
-    info = machine_info("cpu") | {"command": " ".join(["python scripts/profile_stack.py", *sys.argv[1:]]),
-                                  "load_before": load}
-    print(f"{info['cpu']}, {info['cores']} cores, {args.threads} threads, torch {info['torch']}; load {load[0]:.2f}")
+    info = script_machine("scripts/profile_stack.py")
     stack = profile_stack(args.batch, args.steps, not args.no_compile)
     print(f"\nstack, B = {stack['B']}: {stack['ms_per_step']:.2f} ms/step, {stack['env_steps_per_s']:,.0f} env-steps/s")
     for r in stack["parts"]:

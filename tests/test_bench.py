@@ -18,3 +18,18 @@ def test_cold_and_warm_runs_a_command_twice_on_one_compile_cache_of_its_own(tmp_
     assert folder != str(tmp_path / "mine") and not (tmp_path / "mine").exists()
     assert not Path(folder).exists()
     assert cold > 0 and warm > 0
+
+
+def test_script_machine_names_the_script_with_its_arguments_and_the_load_before(monkeypatch):
+    """The record says how to run the script again, and the line it logs carries the load."""
+    import os
+
+    from sadrl.bench import script_machine
+
+    monkeypatch.setattr(sys, "argv", ["scripts/x.py", "--batch", "64"])
+    monkeypatch.setattr(os, "getloadavg", lambda: (3.25, 2.0, 1.0))
+    lines = []
+    info = script_machine("scripts/x.py", log=lines.append)
+    assert info["command"] == "python scripts/x.py --batch 64"
+    assert info["load_before"] == (3.25, 2.0, 1.0) and info["device"] == "cpu"
+    assert len(lines) == 1 and lines[0].endswith("load 3.25")
